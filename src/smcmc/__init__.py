@@ -1,0 +1,35 @@
+"""smcmc: sequential MCMC tracking with adaptive subsampling of large scans.
+
+Public API::
+
+    import smcmc
+    scenario = smcmc.simulate(smcmc.ScenarioConfig(), seed=1)
+    result = smcmc.track(scenario, method="standard", seed=2)
+"""
+
+from smcmc.filters import TrackResult, methods, track
+from smcmc.io import ScanData, load_scenario, read_scans, save_scenario, write_scans
+from smcmc.metrics import position_rmse, subsample_fraction
+from smcmc.models import ConstantVelocity, PoissonClutterLikelihood, TrackingModel
+from smcmc.scenario import Scenario, ScenarioConfig, simulate
+
+__all__ = [
+    "ConstantVelocity",
+    "PoissonClutterLikelihood",
+    "ScanData",
+    "Scenario",
+    "ScenarioConfig",
+    "TrackResult",
+    "TrackingModel",
+    "load_scenario",
+    "methods",
+    "position_rmse",
+    "read_scans",
+    "save_scenario",
+    "simulate",
+    "subsample_fraction",
+    "track",
+    "write_scans",
+]
+
+__version__ = "0.1.0"

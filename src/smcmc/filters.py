@@ -1,0 +1,433 @@
+"""``track``: the one entry point to every filter, and the result it returns.
+
+The Python layer validates and prepares arrays; the compiled kernels in :mod:`smcmc.kernels`
+trust what they get. Each scan draws its randomness from its own child seed stream
+(:mod:`smcmc.seeds`), so a result depends only on the seed, never on what ran before it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from smcmc import _validation as v
+from smcmc import seeds
+from smcmc.kalman import kalman_scan
+from smcmc.kernels.pf import bootstrap_scan
+from smcmc.kernels.smcmc import standard_scan
+from smcmc.metrics import position_rmse
+from smcmc.models import STATE_DIM, TrackingModel
+from smcmc.scenario import Scenario
+
+#: Default refinement random-walk covariance, ``Sigma_q = 0.01 I`` (paper, Section "Parameters").
+DEFAULT_PROPOSAL_VAR = 0.01
+#: Default particle count of the bootstrap filter.
+DEFAULT_N_PARTICLES = 500
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Validated inputs of a tracking run: what every method needs, as kernel-ready arrays."""
+
+    model: TrackingModel
+    zx: tuple[np.ndarray, ...]
+    zy: tuple[np.ndarray, ...]
+    prior_mean: np.ndarray
+    prior_cov: np.ndarray
+    dts: np.ndarray
+    truth: np.ndarray | None
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.zx)
+
+    @property
+    def n_points(self) -> np.ndarray:
+        return np.array([z.shape[0] for z in self.zx], dtype=np.int64)
+
+    def motion_matrices(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``A``, ``chol(Q)`` and ``Q^{-1}`` of the interval before scan ``k`` (0-based)."""
+        return _motion_matrices(self.model, float(self.dts[k]))
+
+    def points(self, k: int) -> np.ndarray:
+        return np.column_stack([self.zx[k], self.zy[k]])
+
+
+def _motion_matrices(model: TrackingModel, dt: float):
+    a = model.motion.transition_matrix(dt)
+    q = model.motion.noise_covariance(dt)
+    return a, np.linalg.cholesky(q), np.linalg.inv(q)
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """What a filter run returns.
+
+    Attributes
+    ----------
+    method : str
+    estimates : ndarray (T, 4)
+        Posterior mean of ``x_k`` per scan (for the MCMC methods, the mean of the kept samples).
+    covariances : ndarray (T, 4, 4)
+        Posterior covariance per scan (sample covariance of the kept samples for MCMC).
+    particles : ndarray (T, N_p, 4) or None
+        Every scan's samples: the ``N - N_burn`` kept chain states for the MCMC methods, the
+        resampled particles for the bootstrap filter, ``None`` for the Kalman filter.
+    truth : ndarray (T, 4) or None
+    rmse : ndarray (T,) or None
+        Position RMSE per scan: square root of the mean over x and y of the squared error.
+    n_points : ndarray (T,)
+        ``M_k`` per scan.
+    likelihood_evaluations : int
+        Terms ``l_i`` really evaluated (cached values reused are not counted again).
+    subsample_fraction : float
+        The paper's ``D``; 1.0 for full-data methods.
+    acceptance : dict
+        Acceptance rate per move type (``"joint"``, ``"refine"``), empty for non-MCMC methods.
+    seconds : float
+        Wall time of the filtering loop (includes compilation on the first call in a process).
+    diagnostics : dict
+        Method-specific extras (e.g. effective sample sizes, subsample statistics).
+    options : dict
+        The method's options as used, defaults filled in.
+    """
+
+    method: str
+    estimates: np.ndarray
+    covariances: np.ndarray
+    particles: np.ndarray | None
+    truth: np.ndarray | None
+    rmse: np.ndarray | None
+    n_points: np.ndarray
+    likelihood_evaluations: int
+    subsample_fraction: float
+    acceptance: dict[str, float]
+    seconds: float
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+    options: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def mean_rmse(self) -> float | None:
+        """RMSE averaged over scans, or ``None`` without truth."""
+        return None if self.rmse is None else float(np.mean(self.rmse))
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready summary: the keys the command line's ``--json`` prints."""
+        return {
+            "method": self.method,
+            "rmse": self.mean_rmse,
+            "subsample_fraction": self.subsample_fraction,
+            "likelihood_evaluations": self.likelihood_evaluations,
+            "seconds": self.seconds,
+            "acceptance": self.acceptance,
+            "n_steps": int(self.n_points.size),
+            "mean_points_per_scan": float(self.n_points.mean()) if self.n_points.size else 0.0,
+            "options": _jsonable(self.options),
+            **{k: _jsonable(val) for k, val in self.diagnostics.items() if _is_summary(val)},
+        }
+
+
+def _is_summary(val: Any) -> bool:
+    return not isinstance(val, np.ndarray) or val.size <= 64
+
+
+def _jsonable(val: Any) -> Any:
+    if isinstance(val, dict):
+        return {k: _jsonable(x) for k, x in val.items()}
+    if isinstance(val, np.ndarray):
+        return val.tolist()
+    if isinstance(val, np.generic):
+        return val.item()
+    return val
+
+
+Runner = Callable[[Problem, np.random.SeedSequence, int, int, dict, Callable], dict]
+_METHODS: dict[str, tuple[Runner, Callable[[dict, Problem], dict]]] = {}
+
+
+def register(name: str, options: Callable[[dict, Problem], dict]):
+    """Register a method runner under ``name`` with its option validator."""
+
+    def deco(fn: Runner) -> Runner:
+        _METHODS[name] = (fn, options)
+        return fn
+
+    return deco
+
+
+def methods() -> tuple[str, ...]:
+    """Names accepted by ``track(method=...)``."""
+    return tuple(_METHODS)
+
+
+def track(
+    scenario: Scenario | None = None,
+    method: str = "standard",
+    seed: seeds.SeedLike = 0,
+    n_iter: int = 500,
+    n_burn: int = 125,
+    *,
+    scans: Sequence[np.ndarray] | None = None,
+    model: TrackingModel | None = None,
+    prior_mean: np.ndarray | None = None,
+    prior_cov: np.ndarray | None = None,
+    truth: np.ndarray | None = None,
+    times: np.ndarray | None = None,
+    progress: Callable[[int], None] | None = None,
+    **options: Any,
+) -> TrackResult:
+    """Filter a sequence of scans.
+
+    Parameters
+    ----------
+    scenario : Scenario, optional
+        A simulated or loaded problem. Alternatively pass ``scans``, ``model``, ``prior_mean``
+        and ``prior_cov`` (and optionally ``truth`` and ``times``) for your own data.
+    method : {"standard", "subsampled", "bootstrap", "kalman"}
+        ``"standard"``: sequential MCMC on the full data (Algorithm 1). ``"bootstrap"``:
+        bootstrap particle filter (option ``n_particles``, default 500). ``"kalman"``: exact
+        Kalman filter on the scan mean, valid only when ``lambda_clutter == 0``.
+    seed : int, SeedSequence or Generator
+        Same seed, same numbers.
+    n_iter, n_burn : int
+        MH iterations per scan ``N`` and burn-in ``N_burn`` (``0 <= n_burn < n_iter``);
+        ``N - N_burn`` samples are kept and become the next scan's particles.
+    progress : callable, optional
+        Called with the number of scans done after each scan.
+    **options
+        Method options; ``proposal_cov`` (scalar variance or 4x4, default 0.01) for the MCMC
+        methods. Unknown options are an error.
+
+    Returns
+    -------
+    TrackResult
+    """
+    problem = make_problem(scenario, scans, model, prior_mean, prior_cov, truth, times)
+    if method not in _METHODS:
+        raise ValueError(f"method must be one of {', '.join(_METHODS)}; got {method!r}")
+    n_iter = v.positive_int("n_iter", n_iter)
+    if isinstance(n_burn, bool) or not isinstance(n_burn, (int, np.integer)) or n_burn < 0:
+        raise ValueError(f"n_burn must be a non-negative integer, got {n_burn!r}")
+    if n_burn >= n_iter:
+        raise ValueError(f"n_burn must be < n_iter ({n_iter}), got {n_burn}")
+    runner, validate = _METHODS[method]
+    opts = validate(dict(options), problem)
+    base = seeds.root(seed)
+    tick = progress if progress is not None else (lambda k: None)
+    start = time.perf_counter()
+    out = runner(problem, base, n_iter, int(n_burn), opts, tick)
+    seconds = time.perf_counter() - start
+    est = out["estimates"]
+    rmse = None if problem.truth is None else position_rmse(est, problem.truth)
+    return TrackResult(
+        method=method,
+        estimates=est,
+        covariances=out["covariances"],
+        particles=out.get("particles"),
+        truth=problem.truth,
+        rmse=rmse,
+        n_points=problem.n_points,
+        likelihood_evaluations=int(out["evaluations"]),
+        subsample_fraction=float(out.get("subsample_fraction", 1.0)),
+        acceptance=out.get("acceptance", {}),
+        seconds=seconds,
+        diagnostics=out.get("diagnostics", {}),
+        options=opts,
+    )
+
+
+def make_problem(scenario, scans, model, prior_mean, prior_cov, truth, times) -> Problem:
+    """Validate a scenario or user data into a :class:`Problem`."""
+    if scenario is not None:
+        if not isinstance(scenario, Scenario):
+            raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+        given = [
+            n
+            for n, x in (
+                ("scans", scans),
+                ("model", model),
+                ("prior_mean", prior_mean),
+                ("prior_cov", prior_cov),
+            )
+            if x is not None
+        ]
+        if given:
+            raise ValueError(f"{given[0]}: pass either a scenario or your own data, not both")
+        scans, model = scenario.scans, scenario.model
+        prior_mean, prior_cov = scenario.prior_mean, scenario.prior_cov
+        truth = scenario.truth if truth is None else truth
+        times = scenario.times if times is None else times
+    for name, x in (
+        ("scans", scans),
+        ("model", model),
+        ("prior_mean", prior_mean),
+        ("prior_cov", prior_cov),
+    ):
+        if x is None:
+            raise ValueError(f"{name} is required when no scenario is given")
+    if not isinstance(model, TrackingModel):
+        raise ValueError(f"model must be a TrackingModel, got {type(model).__name__}")
+    if isinstance(scans, np.ndarray) and scans.ndim == 2:
+        raise ValueError("scans must be a sequence of (M_k, 2) arrays, one per scan, not one array")
+    try:
+        scans = list(scans)
+    except TypeError:
+        raise ValueError("scans must be a sequence of (M_k, 2) arrays") from None
+    if not scans:
+        raise ValueError("scans must hold at least one scan")
+    zx, zy = [], []
+    for k, s in enumerate(scans):
+        pts = v.points_array(f"scans[{k}]", s)
+        zx.append(np.ascontiguousarray(pts[:, 0]))
+        zy.append(np.ascontiguousarray(pts[:, 1]))
+    n = len(scans)
+    mean = v.finite_array("prior_mean", prior_mean, (STATE_DIM,))
+    cov = v.spd_matrix("prior_cov", prior_cov, STATE_DIM)
+    if truth is not None:
+        truth = v.finite_array("truth", truth, (n, STATE_DIM))
+    dts = np.full(n, model.motion.dt)
+    if times is not None:
+        t = v.finite_array("times", times, (n,))
+        steps = np.diff(t)
+        if np.any(steps <= 0):
+            raise ValueError("times must be strictly increasing")
+        dts[1:] = steps
+    dts.setflags(write=False)
+    return Problem(model, tuple(zx), tuple(zy), mean, cov, dts, truth)
+
+
+def _mcmc_options(opts: dict, problem: Problem) -> dict:
+    q = opts.pop("proposal_cov", DEFAULT_PROPOSAL_VAR)
+    if np.ndim(q) == 0:
+        cov = np.eye(STATE_DIM) * v.positive_float("proposal_cov", q)
+    else:
+        cov = v.spd_matrix("proposal_cov", q, STATE_DIM)
+    _reject_unknown(opts)
+    return {"proposal_cov": cov}
+
+
+def _reject_unknown(opts: dict) -> None:
+    if opts:
+        raise ValueError(f"unknown option(s) for this method: {', '.join(sorted(opts))}")
+
+
+def initial_particles(problem: Problem, base: np.random.SeedSequence, n: int) -> np.ndarray:
+    """``n`` draws from the prior of ``x_0``, on their own seed stream."""
+    rng = seeds.generator(base, seeds.INIT)
+    return rng.multivariate_normal(problem.prior_mean, problem.prior_cov, size=n, method="cholesky")
+
+
+def _sample_moments(kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return kept.mean(axis=0), np.atleast_2d(np.cov(kept, rowvar=False))
+
+
+@register("standard", _mcmc_options)
+def _run_standard(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
+    t = problem.n_steps
+    n_keep = n_iter - n_burn
+    theta = problem.model.measurement.kernel_params
+    chol_prop = np.linalg.cholesky(opts["proposal_cov"])
+    particles = np.empty((t, n_keep, STATE_DIM))
+    est = np.empty((t, STATE_DIM))
+    covs = np.empty((t, STATE_DIM, STATE_DIM))
+    accepted = np.zeros(2, dtype=np.int64)
+    evaluations = 0
+    prev = initial_particles(problem, base, n_keep)
+    for k in range(t):
+        a, chol_q, q_prec = problem.motion_matrices(k)
+        kept, acc, ev = standard_scan(
+            prev,
+            problem.zx[k],
+            problem.zy[k],
+            a,
+            chol_q,
+            q_prec,
+            chol_prop,
+            n_iter,
+            n_burn,
+            theta,
+            seeds.generator(base, seeds.SCAN, k),
+        )
+        particles[k] = prev = kept
+        est[k], covs[k] = _sample_moments(kept)
+        accepted += acc
+        evaluations += ev
+        tick(k + 1)
+    rate = accepted / float(n_iter * t)
+    return {
+        "estimates": est,
+        "covariances": covs,
+        "particles": particles,
+        "evaluations": evaluations,
+        "acceptance": {"joint": float(rate[0]), "refine": float(rate[1])},
+    }
+
+
+def _bootstrap_options(opts: dict, problem: Problem) -> dict:
+    n = v.positive_int("n_particles", opts.pop("n_particles", DEFAULT_N_PARTICLES))
+    _reject_unknown(opts)
+    return {"n_particles": n}
+
+
+@register("bootstrap", _bootstrap_options)
+def _run_bootstrap(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
+    t = problem.n_steps
+    n = opts["n_particles"]
+    theta = problem.model.measurement.kernel_params
+    particles = np.empty((t, n, STATE_DIM))
+    est = np.empty((t, STATE_DIM))
+    covs = np.empty((t, STATE_DIM, STATE_DIM))
+    ess = np.empty(t)
+    evaluations = 0
+    prev = initial_particles(problem, base, n)
+    for k in range(t):
+        a, chol_q, _ = problem.motion_matrices(k)
+        prev, est[k], covs[k], ess[k], ev = bootstrap_scan(
+            prev,
+            problem.zx[k],
+            problem.zy[k],
+            a,
+            chol_q,
+            theta,
+            seeds.generator(base, seeds.SCAN, k),
+        )
+        particles[k] = prev
+        evaluations += ev
+        tick(k + 1)
+    return {
+        "estimates": est,
+        "covariances": covs,
+        "particles": particles,
+        "evaluations": evaluations,
+        "diagnostics": {"ess": ess, "min_ess": float(ess.min())},
+    }
+
+
+def _kalman_options(opts: dict, problem: Problem) -> dict:
+    _reject_unknown(opts)
+    if problem.model.measurement.lambda_clutter != 0.0:
+        raise ValueError(
+            "lambda_clutter must be 0 for method='kalman' (the scan-mean Kalman filter is exact "
+            "only without clutter)"
+        )
+    return {}
+
+
+@register("kalman", _kalman_options)
+def _run_kalman(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
+    t = problem.n_steps
+    est = np.empty((t, STATE_DIM))
+    covs = np.empty((t, STATE_DIM, STATE_DIM))
+    mean, cov = problem.prior_mean.copy(), problem.prior_cov.copy()
+    meas_cov = problem.model.measurement.meas_cov
+    for k in range(t):
+        a = problem.model.motion.transition_matrix(float(problem.dts[k]))
+        q = problem.model.motion.noise_covariance(float(problem.dts[k]))
+        mean, cov = kalman_scan(mean, cov, a, q, problem.points(k), meas_cov)
+        est[k], covs[k] = mean, cov
+        tick(k + 1)
+    return {"estimates": est, "covariances": covs, "particles": None, "evaluations": 0}

@@ -1,0 +1,242 @@
+"""Reading and writing scans: CSV and Parquet tables with columns ``scan, x, y`` (optional
+``time``), and NPZ archives that can also hold the truth, the prior and the scenario's config.
+
+Table layout: one row per point; ``scan`` is a 0-based integer scan index. A scan with no rows
+is an empty scan (``M_k = 0``); the number of scans is ``max(scan) + 1`` unless ``n_scans`` is
+given. If a ``time`` column is present it must be constant within each scan and increasing from
+scan to scan; empty scans then need no time only at the end, where none can be known, so a time
+column requires every scan to hold at least one point.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from smcmc import _validation as v
+from smcmc.models import ConstantVelocity, PoissonClutterLikelihood, TrackingModel
+from smcmc.scenario import Scenario, ScenarioConfig
+
+FORMATS = (".csv", ".parquet", ".npz")
+REQUIRED_COLUMNS = ("scan", "x", "y")
+
+
+@dataclass(frozen=True)
+class ScanData:
+    """Scans read from a file: the point arrays and, if the file had them, the scan times."""
+
+    scans: tuple[np.ndarray, ...]
+    times: np.ndarray | None = None
+
+
+def _format(path: Path) -> str:
+    suffix = path.suffix.lower()
+    if suffix not in FORMATS:
+        raise ValueError(f"scans file must end in one of {', '.join(FORMATS)}; got {path.name!r}")
+    return suffix
+
+
+def write_scans(
+    path: str | Path, scans: Sequence[np.ndarray], times: np.ndarray | None = None
+) -> None:
+    """Write ``scans`` (a sequence of ``(M_k, 2)`` arrays) to CSV, Parquet or NPZ, atomically."""
+    path = Path(path)
+    fmt = _format(path)
+    table = _to_columns(scans, times)
+    if fmt == ".npz":
+        _atomic(path, lambda tmp: np.savez_compressed(tmp, **table))
+        return
+    import pandas as pd
+
+    frame = pd.DataFrame(table)
+    if fmt == ".csv":
+        _atomic(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.17g"))
+    else:
+        _atomic(path, lambda tmp: frame.to_parquet(tmp, index=False))
+
+
+def read_scans(path: str | Path, n_scans: int | None = None) -> ScanData:
+    """Read scans written by :func:`write_scans` or by any tool producing the same columns.
+
+    Raises
+    ------
+    ValueError
+        Missing file, unknown suffix, missing columns, non-numeric or non-finite values,
+        negative or non-integral scan indices, or times that are not constant per scan and
+        increasing. The message names the file and the column.
+    """
+    path = Path(path)
+    fmt = _format(path)
+    if not path.is_file():
+        raise ValueError(f"scans file {str(path)!r} does not exist")
+    try:
+        if fmt == ".npz":
+            with np.load(path, allow_pickle=False) as f:
+                cols = {k: np.asarray(f[k]) for k in f.files}
+        else:
+            import pandas as pd
+
+            frame = pd.read_csv(path) if fmt == ".csv" else pd.read_parquet(path)
+            cols = {str(c).strip().lower(): frame[c].to_numpy() for c in frame.columns}
+    except ValueError:
+        raise
+    except Exception as exc:  # parsers raise many types; all mean "malformed file"
+        raise ValueError(f"scans file {str(path)!r} could not be read: {exc}") from None
+    return _from_columns(cols, str(path), n_scans)
+
+
+def _to_columns(scans: Sequence[np.ndarray], times: np.ndarray | None) -> dict[str, np.ndarray]:
+    pts = [v.points_array(f"scans[{k}]", s) for k, s in enumerate(scans)]
+    idx = np.concatenate(
+        [np.full(p.shape[0], k, dtype=np.int64) for k, p in enumerate(pts)]
+        or [np.empty(0, np.int64)]
+    )
+    xy = np.concatenate(pts) if pts else np.empty((0, 2))
+    out = {"scan": idx, "x": xy[:, 0], "y": xy[:, 1]}
+    if times is not None:
+        t = v.finite_array("times", times, (len(pts),))
+        out["time"] = t[idx]
+    return out
+
+
+def _numeric(cols: dict, name: str, where: str) -> np.ndarray:
+    try:
+        arr = np.asarray(cols[name], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: column {name!r} must be numeric") from None
+    if arr.ndim != 1:
+        raise ValueError(f"{where}: column {name!r} must be one-dimensional")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{where}: column {name!r} holds NaN, infinite or missing values")
+    return arr
+
+
+def _from_columns(cols: dict, where: str, n_scans: int | None) -> ScanData:
+    missing = [c for c in REQUIRED_COLUMNS if c not in cols]
+    if missing:
+        raise ValueError(f"{where}: missing column(s) {', '.join(missing)}; need scan, x, y")
+    scan = _numeric(cols, "scan", where)
+    x = _numeric(cols, "x", where)
+    y = _numeric(cols, "y", where)
+    if not (scan.size == x.size == y.size):
+        raise ValueError(f"{where}: columns scan, x, y must have the same length")
+    if np.any(scan < 0) or np.any(scan != np.round(scan)):
+        raise ValueError(f"{where}: column 'scan' must hold non-negative integers")
+    idx = scan.astype(np.int64)
+    t = int(idx.max()) + 1 if idx.size else 0
+    if n_scans is not None:
+        n = v.positive_int("n_scans", n_scans)
+        if n < t:
+            raise ValueError(
+                f"n_scans ({n}) is smaller than the file's largest scan index + 1 ({t})"
+            )
+        t = n
+    if t == 0:
+        raise ValueError(f"{where}: holds no points; pass n_scans to track empty scans")
+    order = np.argsort(idx, kind="stable")
+    bounds = np.searchsorted(idx[order], np.arange(t + 1))
+    xy = np.column_stack([x, y])[order]
+    scans = []
+    for k in range(t):
+        s = np.ascontiguousarray(xy[bounds[k] : bounds[k + 1]])
+        s.setflags(write=False)
+        scans.append(s)
+    times = None
+    if "time" in cols:
+        tt = _numeric(cols, "time", where)[order]
+        times = np.empty(t)
+        for k in range(t):
+            seg = tt[bounds[k] : bounds[k + 1]]
+            if seg.size == 0:
+                raise ValueError(f"{where}: scan {k} has no points, so its 'time' is unknown")
+            if np.any(seg != seg[0]):
+                raise ValueError(f"{where}: column 'time' must be constant within scan {k}")
+            times[k] = seg[0]
+        if np.any(np.diff(times) <= 0):
+            raise ValueError(f"{where}: column 'time' must increase from scan to scan")
+    return ScanData(tuple(scans), times)
+
+
+def save_scenario(path: str | Path, scenario: Scenario) -> None:
+    """Write a whole scenario (scans, truth, prior, model, config) to an NPZ archive."""
+    path = Path(path)
+    if path.suffix.lower() != ".npz":
+        raise ValueError(f"scenario file must end in .npz; got {path.name!r}")
+    meas = scenario.model.measurement
+    model = {
+        "dt": scenario.model.motion.dt,
+        "sigma_x": scenario.model.motion.sigma_x,
+        "lambda_target": meas.lambda_target,
+        "lambda_clutter": meas.lambda_clutter,
+        "clutter_area": meas.clutter_area,
+        "meas_cov": meas.meas_cov.tolist(),
+    }
+    extra: dict[str, np.ndarray] = {
+        "prior_mean": scenario.prior_mean,
+        "prior_cov": scenario.prior_cov,
+        "model": np.array(json.dumps(model)),
+    }
+    if scenario.truth is not None:
+        extra["truth"] = scenario.truth
+    if scenario.n_target is not None:
+        extra["n_target"] = scenario.n_target
+    if scenario.config is not None:
+        extra["config"] = np.array(json.dumps(scenario.config.to_dict()))
+    table = _to_columns(scenario.scans, scenario.times)
+    _atomic(path, lambda tmp: np.savez_compressed(tmp, **table, **extra))
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read an archive written by :func:`save_scenario`."""
+    path = Path(path)
+    if path.suffix.lower() != ".npz" or not path.is_file():
+        raise ValueError(f"scenario file {str(path)!r} must be an existing .npz file")
+    data = read_scans(path)
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            model = json.loads(str(f["model"]))
+            prior_mean, prior_cov = f["prior_mean"], f["prior_cov"]
+            truth = f["truth"] if "truth" in f.files else None
+            n_target = f["n_target"] if "n_target" in f.files else None
+            config = (
+                ScenarioConfig.from_dict(json.loads(str(f["config"])))
+                if "config" in f.files
+                else None
+            )
+    except KeyError as exc:
+        raise ValueError(f"{path}: not a scenario archive (missing {exc})") from None
+    tm = TrackingModel(
+        ConstantVelocity(model["dt"], model["sigma_x"]),
+        PoissonClutterLikelihood(
+            model["lambda_target"],
+            model["lambda_clutter"],
+            model["clutter_area"],
+            model["meas_cov"],
+        ),
+    )
+    return Scenario(
+        model=tm,
+        scans=data.scans,
+        prior_mean=v.finite_array("prior_mean", prior_mean, (4,)),
+        prior_cov=v.spd_matrix("prior_cov", prior_cov, 4),
+        truth=None if truth is None else v.finite_array("truth", truth, (len(data.scans), 4)),
+        times=data.times,
+        n_target=n_target,
+        config=config,
+    )
+
+
+def _atomic(path: Path, write) -> None:
+    """Write to a temporary file in the same folder, then rename: no reader sees half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
+    try:
+        write(tmp)
+        tmp.replace(path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()

@@ -1,0 +1,119 @@
+"""Per-measurement log-likelihood terms of the Poisson target + uniform clutter model.
+
+Every function here owns one formula of the paper's Section "Target and Sensor Modelling":
+
+* :func:`log_term`, the term ``l_i(x) = log(lambda_X N(z_i; Hx, Sigma) + lambda_C / A_C)``;
+* :func:`gradients`, eq. (gradient) ``grad l_i = w_i Sigma^{-1} (z_i - Hx)``;
+* :func:`hessians`, eq. (Hessian) ``H_i = -w_i Sigma^{-1} + w_i (1 - w_i) g_i g_i^T``,
+
+with ``w_i = lambda_X N_i / (lambda_X N_i + c)`` the posterior probability that point ``i``
+came from the target and ``g_i = Sigma^{-1}(z_i - Hx)``.
+
+The model's constants travel as one float64 vector ``theta`` (see :data:`THETA_FIELDS`), built
+once by :meth:`smcmc.models.PoissonClutterLikelihood.kernel_params`.  Positions are the first two
+state components (``H = [I_2 0]``), so kernels take ``px, py`` rather than a state.
+
+The term is evaluated as ``log(a exp(-q/2) + c)`` with ``a = lambda_X / (2 pi sqrt|Sigma|)``:
+one ``exp`` and one ``log``.  For ``c > 0`` this is exact to rounding for every offset (a far
+point underflows ``exp`` to 0 and gives ``log c``, which *is* its value to double precision);
+for ``c = 0`` the kernels switch to the closed form ``log a - q/2``, so no ``log(0)`` appears.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+#: Order of the constants in ``theta``: precision matrix entries, ``log a``, ``c``, ``log c``.
+THETA_FIELDS = ("p00", "p01", "p11", "log_a", "c", "log_c")
+
+
+@njit(inline="always")
+def quad(dx: float, dy: float, p00: float, p01: float, p11: float) -> float:
+    """Squared Mahalanobis distance ``d^T Sigma^{-1} d`` of the offset ``d = (dx, dy)``."""
+    return p00 * dx * dx + 2.0 * p01 * dx * dy + p11 * dy * dy
+
+
+@njit(inline="always")
+def log_term(dx: float, dy: float, theta: np.ndarray) -> float:
+    """``l_i`` for the offset ``(dx, dy) = z_i - Hx`` (paper, eq. for ``l_i``)."""
+    q = quad(dx, dy, theta[0], theta[1], theta[2])
+    if theta[4] > 0.0:
+        return np.log(np.exp(theta[3] - 0.5 * q) + theta[4])
+    return theta[3] - 0.5 * q
+
+
+@njit(cache=True, fastmath={"reassoc", "contract", "nsz"})
+def loglik_sum(zx: np.ndarray, zy: np.ndarray, px: float, py: float, theta: np.ndarray) -> float:
+    """``sum_i l_i(x)`` over all points; the hot loop of the full-data samplers.
+
+    The ``c > 0`` branch is hoisted out of the loop so the loop body is branch-free, and
+    ``reassoc`` lets LLVM keep several partial sums in flight.
+    """
+    p00, p01, p11, log_a, c = theta[0], theta[1], theta[2], theta[3], theta[4]
+    s = 0.0
+    n = zx.shape[0]
+    if c > 0.0:
+        a = np.exp(log_a)
+        for i in range(n):
+            dx = zx[i] - px
+            dy = zy[i] - py
+            s += np.log(a * np.exp(-0.5 * quad(dx, dy, p00, p01, p11)) + c)
+    else:
+        for i in range(n):
+            dx = zx[i] - px
+            dy = zy[i] - py
+            s += log_a - 0.5 * quad(dx, dy, p00, p01, p11)
+    return s
+
+
+@njit(cache=True)
+def log_terms(
+    zx: np.ndarray, zy: np.ndarray, px: float, py: float, theta: np.ndarray
+) -> np.ndarray:
+    """Every ``l_i(x)`` as an array of length ``M``."""
+    out = np.empty(zx.shape[0])
+    for i in range(zx.shape[0]):
+        out[i] = log_term(zx[i] - px, zy[i] - py, theta)
+    return out
+
+
+@njit(inline="always")
+def target_weight(q: float, theta: np.ndarray) -> float:
+    """``w = a e^{-q/2} / (a e^{-q/2} + c)``, written so that ``c = 0`` gives 1 and far gives 0."""
+    return 1.0 / (1.0 + np.exp(theta[5] - theta[3] + 0.5 * q))
+
+
+@njit(cache=True)
+def gradients(
+    zx: np.ndarray, zy: np.ndarray, px: float, py: float, theta: np.ndarray
+) -> np.ndarray:
+    """Per-point gradients ``grad_{Hx} l_i`` (paper eq. (gradient)) as an ``(M, 2)`` array."""
+    p00, p01, p11 = theta[0], theta[1], theta[2]
+    out = np.empty((zx.shape[0], 2))
+    for i in range(zx.shape[0]):
+        dx = zx[i] - px
+        dy = zy[i] - py
+        w = target_weight(quad(dx, dy, p00, p01, p11), theta)
+        out[i, 0] = w * (p00 * dx + p01 * dy)
+        out[i, 1] = w * (p01 * dx + p11 * dy)
+    return out
+
+
+@njit(cache=True)
+def hessians(zx: np.ndarray, zy: np.ndarray, px: float, py: float, theta: np.ndarray) -> np.ndarray:
+    """Per-point Hessians ``d^2 l_i / d(Hx)^2`` (paper eq. (Hessian)) as an ``(M, 2, 2)`` array."""
+    p00, p01, p11 = theta[0], theta[1], theta[2]
+    out = np.empty((zx.shape[0], 2, 2))
+    for i in range(zx.shape[0]):
+        dx = zx[i] - px
+        dy = zy[i] - py
+        w = target_weight(quad(dx, dy, p00, p01, p11), theta)
+        gx = p00 * dx + p01 * dy
+        gy = p01 * dx + p11 * dy
+        v = w * (1.0 - w)
+        out[i, 0, 0] = -w * p00 + v * gx * gx
+        out[i, 0, 1] = -w * p01 + v * gx * gy
+        out[i, 1, 0] = out[i, 0, 1]
+        out[i, 1, 1] = -w * p11 + v * gy * gy
+    return out

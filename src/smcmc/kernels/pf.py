@@ -1,0 +1,59 @@
+"""One scan of the bootstrap particle filter (Gordon et al. 1993), the paper's reference SMC."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from smcmc.kernels.likelihood import loglik_sum
+from smcmc.kernels.moves import affine_noise, predict
+
+
+@njit(cache=True)
+def bootstrap_scan(
+    prev: np.ndarray,
+    zx: np.ndarray,
+    zy: np.ndarray,
+    a: np.ndarray,
+    chol_q: np.ndarray,
+    theta: np.ndarray,
+    rng,
+):
+    """Propagate, weight by the full likelihood, estimate, and resample systematically.
+
+    Returns
+    -------
+    resampled : (N, 4) equally weighted particles of ``x_k``.
+    mean, cov : weighted posterior mean (4,) and covariance (4, 4) before resampling.
+    ess : effective sample size ``1 / sum w^2`` of the weights.
+    evaluations : ``N M_k`` terms.
+    """
+    n = prev.shape[0]
+    parts = np.empty((n, 4))
+    logw = np.empty(n)
+    work = np.empty(4)
+    for j in range(n):
+        predict(a, prev[j], work)
+        affine_noise(work, chol_q, rng, parts[j])
+        logw[j] = loglik_sum(zx, zy, parts[j, 0], parts[j, 1], theta)
+    w = np.exp(logw - np.max(logw))
+    w /= np.sum(w)
+    mean = np.zeros(4)
+    for j in range(n):
+        mean += w[j] * parts[j]
+    cov = np.zeros((4, 4))
+    for j in range(n):
+        d = parts[j] - mean
+        cov += w[j] * np.outer(d, d)
+    ess = 1.0 / np.sum(w * w)
+    resampled = np.empty((n, 4))
+    u = rng.random() / n
+    cum = w[0]
+    src = 0
+    for j in range(n):
+        target = u + j / n
+        while cum < target and src < n - 1:
+            src += 1
+            cum += w[src]
+        resampled[j] = parts[src]
+    return resampled, mean, cov, ess, n * zx.shape[0]

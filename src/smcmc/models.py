@@ -1,0 +1,248 @@
+"""The tracking model of the paper: near-constant-velocity motion and the Poisson likelihood.
+
+Each class is an immutable, validated parameter object (in the spirit of Stone Soup's
+transition and measurement models); the numerical work is done by :mod:`smcmc.kernels`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+from scipy import optimize
+
+from smcmc import _validation as v
+from smcmc.kernels import likelihood as lk
+
+#: The state is ``[x, y, vx, vy]``; only the position is observed (``H = [I_2 0]``).
+STATE_DIM = 4
+MEAS_DIM = 2
+
+
+@dataclass(frozen=True)
+class ConstantVelocity:
+    r"""Near-constant-velocity motion, ``p(x_k | x_{k-1}) = N(x_k; A x_{k-1}, Q)``.
+
+    Parameters
+    ----------
+    dt : float
+        Sampling interval :math:`T_s = t_k - t_{k-1}` (> 0).
+    sigma_x : float
+        Process noise intensity :math:`\sigma_x` (> 0).
+
+    Notes
+    -----
+    Paper, Section "Target and Sensor Modelling":
+    :math:`A = [[I, T_s I], [0, I]]` and
+    :math:`Q = \sigma_x^2 [[T_s^3/3 I, T_s^2/2 I], [T_s^2/2 I, T_s I]]`.
+    """
+
+    dt: float = 1.0
+    sigma_x: float = 0.5
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "dt", v.positive_float("dt", self.dt))
+        object.__setattr__(self, "sigma_x", v.positive_float("sigma_x", self.sigma_x))
+
+    def transition_matrix(self, dt: float | None = None) -> np.ndarray:
+        """``A`` for the interval ``dt`` (default: :attr:`dt`)."""
+        ts = self.dt if dt is None else v.positive_float("dt", dt)
+        a = np.eye(STATE_DIM)
+        a[0, 2] = a[1, 3] = ts
+        return a
+
+    def noise_covariance(self, dt: float | None = None) -> np.ndarray:
+        """``Q`` for the interval ``dt`` (default: :attr:`dt`)."""
+        ts = self.dt if dt is None else v.positive_float("dt", dt)
+        i2 = np.eye(2)
+        return self.sigma_x**2 * np.block(
+            [[ts**3 / 3.0 * i2, ts**2 / 2.0 * i2], [ts**2 / 2.0 * i2, ts * i2]]
+        )
+
+
+@dataclass(frozen=True)
+class PoissonClutterLikelihood:
+    r"""Gilholm's Poisson target + uniform clutter likelihood (paper eq. (genlik)).
+
+    Parameters
+    ----------
+    lambda_target : float
+        Mean number of target points per scan, :math:`\lambda_X` (> 0).
+    lambda_clutter : float
+        Mean number of clutter points per scan, :math:`\lambda_C` (>= 0; 0 means no clutter).
+    clutter_area : float
+        Area :math:`A_C` of the region over which clutter is uniform (> 0).
+    meas_cov : array_like, shape (2, 2)
+        Covariance :math:`\Sigma` of a target point around the position (symmetric positive
+        definite).
+
+    Notes
+    -----
+    Per point, :math:`\ell_i(x) = \log(\lambda_X N(z_i; Hx, \Sigma) + c)` with
+    :math:`c = \lambda_C / A_C`. Every term lies in :attr:`term_bounds`, and the spectral norm of
+    its Hessian in :math:`Hx` never exceeds :attr:`hessian_bound` (the paper's ``Y``), whatever
+    the point.
+    """
+
+    lambda_target: float = 500.0
+    lambda_clutter: float = 2000.0
+    clutter_area: float = 4.0e4
+    meas_cov: np.ndarray = field(default_factory=lambda: np.eye(2))
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "lambda_target", v.positive_float("lambda_target", self.lambda_target))
+        set_(self, "lambda_clutter", v.nonnegative_float("lambda_clutter", self.lambda_clutter))
+        set_(self, "clutter_area", v.positive_float("clutter_area", self.clutter_area))
+        set_(self, "meas_cov", v.spd_matrix("meas_cov", self.meas_cov, MEAS_DIM))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, PoissonClutterLikelihood):
+            return NotImplemented
+        return (
+            self.lambda_target == other.lambda_target
+            and self.lambda_clutter == other.lambda_clutter
+            and self.clutter_area == other.clutter_area
+            and np.array_equal(self.meas_cov, other.meas_cov)
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    @property
+    def clutter_density(self) -> float:
+        """:math:`c = \\lambda_C / A_C`, the clutter intensity per unit area."""
+        return self.lambda_clutter / self.clutter_area
+
+    @cached_property
+    def precision(self) -> np.ndarray:
+        """:math:`\\Sigma^{-1}`."""
+        p = np.linalg.inv(self.meas_cov)
+        p = 0.5 * (p + p.T)
+        p.setflags(write=False)
+        return p
+
+    @property
+    def log_peak(self) -> float:
+        """``log a``, with ``a = lambda_X / (2 pi sqrt|Sigma|)`` the peak target intensity."""
+        return (
+            math.log(self.lambda_target)
+            - math.log(2.0 * math.pi)
+            - 0.5 * math.log(float(np.linalg.det(self.meas_cov)))
+        )
+
+    @cached_property
+    def kernel_params(self) -> np.ndarray:
+        """The constants as the kernels' ``theta`` vector (``likelihood.THETA_FIELDS``)."""
+        c = self.clutter_density
+        p = self.precision
+        theta = np.array(
+            [p[0, 0], p[0, 1], p[1, 1], self.log_peak, c, math.log(c) if c > 0 else -math.inf]
+        )
+        theta.setflags(write=False)
+        return theta
+
+    @property
+    def term_bounds(self) -> tuple[float, float]:
+        """Data-free bounds ``[log c, log(a + c)]`` of every term ``l_i`` (``-inf`` if c = 0)."""
+        c = self.clutter_density
+        lo = math.log(c) if c > 0 else -math.inf
+        return lo, float(np.logaddexp(self.log_peak, lo))
+
+    @cached_property
+    def hessian_bound(self) -> float:
+        r"""The paper's ``Y``: an upper bound on :math:`\|\nabla^2 \ell_i\|_2` over all points.
+
+        With :math:`u = \Sigma^{-1/2}(z - Hx)` and :math:`t = \|u\|^2`, the Hessian is
+        :math:`\Sigma^{-1/2}(-w I + w(1-w) u u^T)\Sigma^{-1/2}` where
+        :math:`w(t) = 1 / (1 + (c/a) e^{t/2})`. The inner matrix has eigenvalues :math:`-w` and
+        :math:`w((1-w)t - 1)`, so
+
+        .. math:: Y = \lambda_{max}(\Sigma^{-1}) \sup_{t \ge 0} \max(w, |w((1-w)t - 1)|),
+
+        exact for isotropic :math:`\Sigma` and an upper bound otherwise. The supremum over
+        ``t`` is found on a dense grid, refined by a bounded scalar search, and inflated by a
+        relative 1e-9 so that rounding never puts a point above it. It depends on the model only,
+        not on the data (paper, Section "Implementation Considerations").
+        """
+        lam_max = float(np.linalg.eigvalsh(self.precision)[-1])
+        return lam_max * _sup_over_radius(self, _hessian_profile)
+
+
+def _hessian_profile(t: np.ndarray | float, w: np.ndarray | float) -> np.ndarray | float:
+    return np.maximum(w, np.abs(w * ((1.0 - w) * t - 1.0)))
+
+
+def _sup_over_radius(model: PoissonClutterLikelihood, profile) -> float:
+    """``sup_{t >= 0} profile(t, w(t))`` for a profile that vanishes as ``w`` does."""
+    theta = model.kernel_params
+    log_kappa = theta[5] - theta[3]  # log(c / a)
+
+    def weight(t):
+        return 1.0 / (1.0 + np.exp(np.minimum(log_kappa + 0.5 * t, 700.0)))
+
+    # w falls from ~1 to ~0 around t* = -2 log(c/a); beyond t* + 200 every profile is < 1e-40.
+    t_hi = max(0.0, -2.0 * log_kappa) + 200.0 if np.isfinite(log_kappa) else 200.0
+    grid = np.linspace(0.0, t_hi, 200_001)
+    vals = profile(grid, weight(grid))
+    k = int(np.argmax(vals))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+    res = optimize.minimize_scalar(
+        lambda t: -profile(t, weight(t)),
+        bounds=(lo, hi),
+        method="bounded",
+        options={"xatol": 1e-12},
+    )
+    best = max(float(vals[k]), float(-res.fun))
+    return best * (1.0 + 1e-9)
+
+
+@dataclass(frozen=True)
+class TrackingModel:
+    """The whole state-space model: motion and measurement likelihood together.
+
+    Parameters
+    ----------
+    motion : ConstantVelocity
+    measurement : PoissonClutterLikelihood
+    """
+
+    motion: ConstantVelocity = field(default_factory=ConstantVelocity)
+    measurement: PoissonClutterLikelihood = field(default_factory=PoissonClutterLikelihood)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.motion, ConstantVelocity):
+            raise ValueError(f"motion must be a ConstantVelocity, got {type(self.motion).__name__}")
+        if not isinstance(self.measurement, PoissonClutterLikelihood):
+            raise ValueError(
+                "measurement must be a PoissonClutterLikelihood, got "
+                f"{type(self.measurement).__name__}"
+            )
+
+    def _kernel_args(self, points: np.ndarray, state: np.ndarray) -> tuple:
+        z = v.points_array("points", points)
+        pos = v.finite_array("state", np.asarray(state, dtype=float)[:2], (2,))
+        return (
+            np.ascontiguousarray(z[:, 0]),
+            np.ascontiguousarray(z[:, 1]),
+            float(pos[0]),
+            float(pos[1]),
+            self.measurement.kernel_params,
+        )
+
+    def log_terms(self, points: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Every ``l_i`` of ``points`` ``(M, 2)`` at ``state`` (4,) or position (2,)."""
+        return lk.log_terms(*self._kernel_args(points, state))
+
+    def log_likelihood(self, points: np.ndarray, state: np.ndarray) -> float:
+        """``log p(z_k | x_k)`` up to the constant of eq. (genlik): ``sum_i l_i``."""
+        return float(lk.loglik_sum(*self._kernel_args(points, state)))
+
+    def gradients(self, points: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Per-point gradients in the position, ``(M, 2)`` (paper eq. (gradient))."""
+        return lk.gradients(*self._kernel_args(points, state))
+
+    def hessians(self, points: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Per-point Hessians in the position, ``(M, 2, 2)`` (paper eq. (Hessian))."""
+        return lk.hessians(*self._kernel_args(points, state))

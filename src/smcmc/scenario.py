@@ -1,0 +1,250 @@
+"""The paper's scenario: configuration, simulation of the truth and of the scans."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from smcmc import _validation as v
+from smcmc import seeds
+from smcmc.models import STATE_DIM, ConstantVelocity, PoissonClutterLikelihood, TrackingModel
+
+#: Attempts at drawing a trajectory that stays inside the clutter region before giving up.
+MAX_TRUTH_ATTEMPTS = 1000
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    r"""Parameters of a simulated scenario; the defaults are the paper's (Section "Parameters").
+
+    Parameters
+    ----------
+    n_steps : int
+        Number of scans ``T`` (20).
+    dt : float
+        Sampling interval ``T_s`` (1).
+    sigma_x : float
+        Process noise intensity :math:`\sigma_x` (0.5).
+    lambda_target, lambda_clutter : float
+        Mean target and clutter points per scan, :math:`\lambda_X = 500`, :math:`\lambda_C = 2000`.
+    clutter_area : float
+        :math:`A_C = 4 \cdot 10^4`: clutter is uniform over the square of this area centred on
+        ``clutter_center`` (so ``[-100, 100]^2`` by default).
+    clutter_center : tuple of float
+        Centre of the clutter square, ``(0, 0)``.
+    meas_cov : array_like (2, 2)
+        :math:`\Sigma = I`.
+    initial_state : array_like (4,)
+        The true state ``x_0`` one interval before the first scan: ``(-10, -10, 1, 1)``, so the
+        target crosses the centre of the region diagonally at unit speed.
+    prior_cov : array_like (4, 4)
+        Covariance of the prior of ``x_0``, ``diag(1, 1, 0.1, 0.1)``; the prior mean is
+        ``initial_state``. The filters draw their initial particles from this prior.
+
+    Notes
+    -----
+    :func:`simulate` keeps only trajectories whose positions stay inside the clutter square,
+    shrunk by a margin of 5 measurement standard deviations, so that every target point could
+    also have been clutter; with the defaults a redraw is needed in well under 1% of seeds.
+    """
+
+    n_steps: int = 20
+    dt: float = 1.0
+    sigma_x: float = 0.5
+    lambda_target: float = 500.0
+    lambda_clutter: float = 2000.0
+    clutter_area: float = 4.0e4
+    clutter_center: tuple[float, float] = (0.0, 0.0)
+    meas_cov: np.ndarray = field(default_factory=lambda: np.eye(2))
+    initial_state: np.ndarray = field(default_factory=lambda: np.array([-10.0, -10.0, 1.0, 1.0]))
+    prior_cov: np.ndarray = field(default_factory=lambda: np.diag([1.0, 1.0, 0.1, 0.1]))
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "n_steps", v.positive_int("n_steps", self.n_steps))
+        center = v.finite_array("clutter_center", self.clutter_center, (2,))
+        set_(self, "clutter_center", (float(center[0]), float(center[1])))
+        set_(
+            self, "initial_state", v.finite_array("initial_state", self.initial_state, (STATE_DIM,))
+        )
+        set_(self, "prior_cov", v.spd_matrix("prior_cov", self.prior_cov, STATE_DIM))
+        # The model objects validate the remaining fields and name them in their errors.
+        model = TrackingModel(
+            ConstantVelocity(self.dt, self.sigma_x),
+            PoissonClutterLikelihood(
+                self.lambda_target, self.lambda_clutter, self.clutter_area, self.meas_cov
+            ),
+        )
+        set_(self, "dt", model.motion.dt)
+        set_(self, "sigma_x", model.motion.sigma_x)
+        set_(self, "lambda_target", model.measurement.lambda_target)
+        set_(self, "lambda_clutter", model.measurement.lambda_clutter)
+        set_(self, "clutter_area", model.measurement.clutter_area)
+        set_(self, "meas_cov", model.measurement.meas_cov)
+        set_(self, "_model", model)
+
+    @property
+    def model(self) -> TrackingModel:
+        """The :class:`~smcmc.models.TrackingModel` these parameters define."""
+        return self._model  # type: ignore[attr-defined]
+
+    @property
+    def clutter_bounds(self) -> tuple[float, float, float, float]:
+        """``(x_min, x_max, y_min, y_max)`` of the clutter square."""
+        h = 0.5 * math.sqrt(self.clutter_area)
+        cx, cy = self.clutter_center
+        return cx - h, cx + h, cy - h, cy + h
+
+    @property
+    def prior_mean(self) -> np.ndarray:
+        """Mean of the prior of ``x_0``: the initial state."""
+        return self.initial_state
+
+    def replace(self, **changes: Any) -> ScenarioConfig:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON/TOML-ready values of every field."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            val = getattr(self, f.name)
+            out[f.name] = (
+                val.tolist()
+                if isinstance(val, np.ndarray)
+                else (list(val) if isinstance(val, tuple) else val)
+            )
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ScenarioConfig:
+        """Inverse of :meth:`to_dict`; unknown keys are an error naming them."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"unknown scenario parameter(s): {', '.join(unknown)}")
+        return cls(**data)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, ScenarioConfig):
+            return NotImplemented
+        return self.to_dict() == other.to_dict()
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A simulated (or loaded) tracking problem.
+
+    Attributes
+    ----------
+    model : TrackingModel
+    scans : tuple of ndarray
+        ``scans[k]`` is the ``(M_k, 2)`` array of scan ``k + 1`` (target and clutter shuffled).
+    prior_mean, prior_cov : ndarray
+        Prior of ``x_0``, one interval before the first scan.
+    truth : ndarray or None
+        ``(T, 4)`` true states ``x_1 .. x_T``.
+    times : ndarray or None
+        ``(T,)`` scan times; ``None`` means scans ``model.motion.dt`` apart.
+    n_target : ndarray or None
+        ``(T,)`` number of target points in each scan (simulation only).
+    config : ScenarioConfig or None
+        The parameters that generated it, when simulated.
+    """
+
+    model: TrackingModel
+    scans: tuple[np.ndarray, ...]
+    prior_mean: np.ndarray
+    prior_cov: np.ndarray
+    truth: np.ndarray | None = None
+    times: np.ndarray | None = None
+    n_target: np.ndarray | None = None
+    config: ScenarioConfig | None = None
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.scans)
+
+    @property
+    def n_points(self) -> np.ndarray:
+        """``(T,)`` number of points ``M_k`` in every scan."""
+        return np.array([s.shape[0] for s in self.scans], dtype=np.int64)
+
+
+def simulate(config: ScenarioConfig | None = None, seed: seeds.SeedLike = 0) -> Scenario:
+    """Simulate the truth and the scans of ``config`` (paper, Section "Results").
+
+    Parameters
+    ----------
+    config : ScenarioConfig, optional
+        Defaults to the paper's scenario.
+    seed : int, SeedSequence or Generator
+        The same seed gives the same scenario, bit for bit.
+
+    Returns
+    -------
+    Scenario
+    """
+    config = ScenarioConfig() if config is None else config
+    if not isinstance(config, ScenarioConfig):
+        raise ValueError(f"config must be a ScenarioConfig, got {type(config).__name__}")
+    base = seeds.root(seed)
+    model = config.model
+    truth = _simulate_truth(config, seeds.generator(base, seeds.TRUTH))
+    meas = model.measurement
+    chol_r = np.linalg.cholesky(meas.meas_cov)
+    x0, x1, y0, y1 = config.clutter_bounds
+    scans, n_target = [], np.empty(config.n_steps, dtype=np.int64)
+    for k in range(config.n_steps):
+        rng = seeds.generator(base, seeds.MEASUREMENTS, k)
+        m_x = int(rng.poisson(meas.lambda_target))
+        m_c = int(rng.poisson(meas.lambda_clutter))
+        target = truth[k, :2] + rng.standard_normal((m_x, 2)) @ chol_r.T
+        clutter = np.column_stack([rng.uniform(x0, x1, m_c), rng.uniform(y0, y1, m_c)])
+        points = np.concatenate([target, clutter])[rng.permutation(m_x + m_c)]
+        points.setflags(write=False)
+        scans.append(points)
+        n_target[k] = m_x
+    return Scenario(
+        model=model,
+        scans=tuple(scans),
+        prior_mean=config.prior_mean,
+        prior_cov=config.prior_cov,
+        truth=truth,
+        n_target=n_target,
+        config=config,
+    )
+
+
+def _simulate_truth(config: ScenarioConfig, rng: np.random.Generator) -> np.ndarray:
+    motion = config.model.motion
+    a = motion.transition_matrix()
+    chol_q = np.linalg.cholesky(motion.noise_covariance())
+    margin = 5.0 * math.sqrt(float(np.linalg.eigvalsh(config.meas_cov)[-1]))
+    x0, x1, y0, y1 = config.clutter_bounds
+    for _ in range(MAX_TRUTH_ATTEMPTS):
+        truth = np.empty((config.n_steps, STATE_DIM))
+        x = config.initial_state.copy()
+        for k in range(config.n_steps):
+            x = a @ x + chol_q @ rng.standard_normal(STATE_DIM)
+            truth[k] = x
+        pos = truth[:, :2]
+        if (
+            np.all(pos[:, 0] > x0 + margin)
+            and np.all(pos[:, 0] < x1 - margin)
+            and np.all(pos[:, 1] > y0 + margin)
+            and np.all(pos[:, 1] < y1 - margin)
+        ):
+            truth.setflags(write=False)
+            return truth
+    raise ValueError(
+        "initial_state: no trajectory out of "
+        f"{MAX_TRUTH_ATTEMPTS} stayed inside the clutter region; enlarge clutter_area, move "
+        "initial_state, or shorten n_steps"
+    )
