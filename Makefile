@@ -15,7 +15,7 @@ $(VENV)/.installed: $(BIN)/activate pyproject.toml
 	touch $@
 
 run: $(VENV)/.installed
-	$(BIN)/smcmc track --seed 1
+	$(BIN)/smcmc track --method subsampled --compare standard --seed 1 --plot out/track.png
 
 test: $(VENV)/.installed
 	$(BIN)/ruff check src tests benchmarks

@@ -56,6 +56,15 @@ def positive_int(name: str, value: Any) -> int:
     return int(value)
 
 
+def nonnegative_int(name: str, value: Any) -> int:
+    """Return ``value`` as an int >= 0 (integral floats accepted, booleans rejected)."""
+    if isinstance(value, (float, np.floating)) and float(value).is_integer():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
+    return int(value)
+
+
 def _as_float(name: str, value: Any) -> float:
     if isinstance(value, bool):
         raise ValueError(f"{name} must be a number, got {value!r}")

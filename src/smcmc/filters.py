@@ -18,8 +18,9 @@ from smcmc import _validation as v
 from smcmc import seeds
 from smcmc.kalman import kalman_scan
 from smcmc.kernels.pf import bootstrap_scan
-from smcmc.kernels.smcmc import standard_scan
-from smcmc.metrics import position_rmse
+from smcmc.kernels.smcmc import standard_scan, subsampled_scan
+from smcmc.kernels.subsample import BOUND_MODES
+from smcmc.metrics import position_rmse, subsample_fraction
 from smcmc.models import STATE_DIM, TrackingModel
 from smcmc.scenario import Scenario
 
@@ -132,7 +133,9 @@ class TrackResult:
 
 
 def _is_summary(val: Any) -> bool:
-    return not isinstance(val, np.ndarray) or val.size <= 64
+    # Arrays (per-move sample sizes, ESS per scan) stay in ``diagnostics``; the summary keeps
+    # scalars and small dicts so that its keys do not depend on the problem's size.
+    return not isinstance(val, np.ndarray)
 
 
 def _jsonable(val: Any) -> Any:
@@ -210,8 +213,7 @@ def track(
     if method not in _METHODS:
         raise ValueError(f"method must be one of {', '.join(_METHODS)}; got {method!r}")
     n_iter = v.positive_int("n_iter", n_iter)
-    if isinstance(n_burn, bool) or not isinstance(n_burn, (int, np.integer)) or n_burn < 0:
-        raise ValueError(f"n_burn must be a non-negative integer, got {n_burn!r}")
+    n_burn = v.nonnegative_int("n_burn", n_burn)
     if n_burn >= n_iter:
         raise ValueError(f"n_burn must be < n_iter ({n_iter}), got {n_burn}")
     runner, validate = _METHODS[method]
@@ -322,7 +324,9 @@ def initial_particles(problem: Problem, base: np.random.SeedSequence, n: int) ->
 
 
 def _sample_moments(kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    return kept.mean(axis=0), np.atleast_2d(np.cov(kept, rowvar=False))
+    if kept.shape[0] < 2:  # one kept sample: no spread to estimate
+        return kept.mean(axis=0), np.zeros((STATE_DIM, STATE_DIM))
+    return kept.mean(axis=0), np.cov(kept, rowvar=False)
 
 
 @register("standard", _mcmc_options)
@@ -431,3 +435,105 @@ def _run_kalman(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, ti
         est[k], covs[k] = mean, cov
         tick(k + 1)
     return {"estimates": est, "covariances": covs, "particles": None, "evaluations": 0}
+
+
+#: Defaults of the subsampling parameters (paper, Section "Parameters").
+SUBSAMPLE_DEFAULTS = {"delta": 0.1, "gamma": 1.2, "p": 2.0, "bound": "taylor"}
+
+
+def _subsampled_options(opts: dict, problem: Problem) -> dict:
+    delta = v.open_unit_float("delta", opts.pop("delta", SUBSAMPLE_DEFAULTS["delta"]))
+    gamma = v.greater_than_one("gamma", opts.pop("gamma", SUBSAMPLE_DEFAULTS["gamma"]))
+    p = v.greater_than_one("p", opts.pop("p", SUBSAMPLE_DEFAULTS["p"]))
+    bound = opts.pop("bound", SUBSAMPLE_DEFAULTS["bound"])
+    if bound not in BOUND_MODES:
+        raise ValueError(f"bound must be one of {', '.join(BOUND_MODES)}; got {bound!r}")
+    flags = {}
+    for name, default in (("cache", True), ("audit", False)):
+        val = opts.pop(name, default)
+        if not isinstance(val, (bool, np.bool_)):
+            raise ValueError(f"{name} must be True or False, got {val!r}")
+        flags[name] = bool(val)
+    base = _mcmc_options(opts, problem)
+    return {**base, "delta": delta, "gamma": gamma, "p": p, "bound": bound, **flags}
+
+
+@register("subsampled", _subsampled_options)
+def _run_subsampled(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
+    t = problem.n_steps
+    n_keep = n_iter - n_burn
+    meas = problem.model.measurement
+    theta = meas.kernel_params
+    lo, hi = meas.term_bounds
+    span = hi - lo  # infinite without clutter: the data-free bound then never stops early
+    chol_prop = np.linalg.cholesky(opts["proposal_cov"])
+    particles = np.empty((t, n_keep, STATE_DIM))
+    est = np.empty((t, STATE_DIM))
+    covs = np.empty((t, STATE_DIM, STATE_DIM))
+    sizes = np.empty((t, n_iter, 2), dtype=np.int64)
+    looks = np.empty((t, n_iter, 2), dtype=np.int64)
+    accepted = np.zeros(2, dtype=np.int64)
+    disagree = np.zeros(2, dtype=np.int64)
+    evaluations = gradient_evaluations = 0
+    prev = initial_particles(problem, base, n_keep)
+    for k in range(t):
+        a, chol_q, q_prec = problem.motion_matrices(k)
+        kept, acc, sizes[k], looks[k], ev, gev, dis = subsampled_scan(
+            prev, problem.zx[k], problem.zy[k], a, chol_q, q_prec, chol_prop, n_iter, n_burn,
+            theta, meas.hessian_bound, span, opts["delta"], opts["gamma"], opts["p"],
+            BOUND_MODES[opts["bound"]], opts["cache"], opts["audit"],
+            seeds.generator(base, seeds.SCAN, k),
+        )
+        particles[k] = prev = kept
+        est[k], covs[k] = _sample_moments(kept)
+        accepted += acc
+        disagree += dis
+        evaluations += ev
+        gradient_evaluations += gev
+        tick(k + 1)
+    rate = accepted / float(n_iter * t)
+    diagnostics = subsample_diagnostics(sizes, looks, problem.n_points, n_burn)
+    diagnostics["gradient_evaluations"] = int(gradient_evaluations)
+    diagnostics["sample_sizes"] = sizes
+    diagnostics["looks"] = looks
+    if opts["audit"]:
+        decisions = n_iter * int(np.count_nonzero(problem.n_points))
+        diagnostics["audit"] = {
+            "decisions": 2 * decisions,
+            "disagreements": {"joint": int(disagree[0]), "refine": int(disagree[1])},
+            "disagreement_fraction": float(disagree.sum() / max(2 * decisions, 1)),
+        }
+    return {
+        "estimates": est, "covariances": covs, "particles": particles,
+        "evaluations": evaluations,
+        "subsample_fraction": subsample_fraction(sizes, problem.n_points),
+        "acceptance": {"joint": float(rate[0]), "refine": float(rate[1])},
+        "diagnostics": diagnostics,
+    }
+
+
+def subsample_diagnostics(
+    sizes: np.ndarray, looks: np.ndarray, n_points: np.ndarray, n_burn: int
+) -> dict[str, Any]:
+    """Summaries of ``S`` and of the looks per decision, by move type and phase.
+
+    ``S / M_k`` is summarised rather than ``S`` so that scans of different sizes are comparable;
+    scans with no points are left out.
+    """
+    keep = n_points > 0
+    frac = sizes[keep] / n_points[keep, None, None]
+    out: dict[str, Any] = {}
+    for move, name in enumerate(("joint", "refine")):
+        for phase, sl in (("burn_in", slice(0, n_burn)), ("after", slice(n_burn, None))):
+            f = frac[:, sl, move]
+            key = f"{name}_{phase}"
+            if f.size == 0:
+                continue
+            out[f"mean_fraction_{key}"] = float(f.mean())
+            q = np.quantile(f, [0.1, 0.5, 0.9])
+            out[f"quantiles_fraction_{key}"] = {"q10": q[0], "q50": q[1], "q90": q[2]}
+        lk_ = looks[keep][:, :, move]
+        if lk_.size:
+            out[f"mean_looks_{name}"] = float(lk_.mean())
+            out[f"exact_fraction_{name}"] = float(np.mean(frac[:, :, move] >= 1.0))
+    return out

@@ -11,7 +11,7 @@ column requires every scan to hold at least one point.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,15 +48,15 @@ def write_scans(
     fmt = _format(path)
     table = _to_columns(scans, times)
     if fmt == ".npz":
-        _atomic(path, lambda tmp: np.savez_compressed(tmp, **table))
+        atomic_write(path, lambda tmp: np.savez_compressed(tmp, **table, n_scans=len(scans)))
         return
     import pandas as pd
 
     frame = pd.DataFrame(table)
     if fmt == ".csv":
-        _atomic(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.17g"))
+        atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.17g"))
     else:
-        _atomic(path, lambda tmp: frame.to_parquet(tmp, index=False))
+        atomic_write(path, lambda tmp: frame.to_parquet(tmp, index=False))
 
 
 def read_scans(path: str | Path, n_scans: int | None = None) -> ScanData:
@@ -82,10 +82,11 @@ def read_scans(path: str | Path, n_scans: int | None = None) -> ScanData:
 
             frame = pd.read_csv(path) if fmt == ".csv" else pd.read_parquet(path)
             cols = {str(c).strip().lower(): frame[c].to_numpy() for c in frame.columns}
-    except ValueError:
-        raise
     except Exception as exc:  # parsers raise many types; all mean "malformed file"
         raise ValueError(f"scans file {str(path)!r} could not be read: {exc}") from None
+    if n_scans is None and "n_scans" in cols:
+        # NPZ archives record the scan count, so trailing empty scans survive a round trip.
+        n_scans = int(cols.pop("n_scans"))
     return _from_columns(cols, str(path), n_scans)
 
 
@@ -161,6 +162,81 @@ def _from_columns(cols: dict, where: str, n_scans: int | None) -> ScanData:
     return ScanData(tuple(scans), times)
 
 
+# Truth tables: columns x, y, vx, vy, one row per scan, optional 0-based scan column.
+
+TRUTH_COLUMNS = ("x", "y", "vx", "vy")
+TRUTH_FORMATS = (".csv", ".parquet")
+
+
+def truth_format(path: Path, flag: str) -> str:
+    suffix = path.suffix.lower()
+    if suffix not in TRUTH_FORMATS:
+        raise ValueError(
+            f"{flag}: truth file must end in one of {', '.join(TRUTH_FORMATS)}; got {path.name!r}"
+        )
+    return suffix
+
+
+def write_truth(path: str | Path, truth: np.ndarray, flag: str = "truth") -> None:
+    """Write ``(T, 4)`` true states as a table with columns ``scan, x, y, vx, vy``."""
+    import pandas as pd
+
+    path = Path(path)
+    fmt = truth_format(path, flag)
+    truth = np.asarray(truth, dtype=float)
+    frame = pd.DataFrame({"scan": np.arange(truth.shape[0])})
+    for j, name in enumerate(TRUTH_COLUMNS):
+        frame[name] = truth[:, j]
+    if fmt == ".csv":
+        atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.17g"))
+    else:
+        atomic_write(path, lambda tmp: frame.to_parquet(tmp, index=False))
+
+
+def read_truth(path: str | Path, flag: str = "truth") -> np.ndarray:
+    """Read a truth table written by :func:`write_truth` (or any with the same columns).
+
+    Returns
+    -------
+    ndarray, shape (T, 4)
+        Rows in scan order: sorted by the ``scan`` column if there is one, which must then hold
+        each of ``0 .. T-1`` exactly once.
+
+    Raises
+    ------
+    ValueError
+        Missing file, unknown suffix, missing, non-numeric or non-finite columns, or a bad
+        ``scan`` column; the message starts with ``flag``.
+    """
+    import pandas as pd
+
+    path = Path(path)
+    fmt = truth_format(path, flag)
+    where = f"{flag} {str(path)!r}"
+    if not path.is_file():
+        raise ValueError(f"{where}: file does not exist")
+    try:
+        frame = pd.read_csv(path) if fmt == ".csv" else pd.read_parquet(path)
+    except Exception as exc:  # parsers raise many types; all mean "malformed file"
+        raise ValueError(f"{where}: could not be read: {exc}") from None
+    cols = {str(c).strip().lower(): frame[c].to_numpy() for c in frame.columns}
+    missing = [c for c in TRUTH_COLUMNS if c not in cols]
+    if missing:
+        raise ValueError(f"{where}: missing column(s) {', '.join(missing)}; need x, y, vx, vy")
+
+    truth = np.column_stack([_numeric(cols, c, where) for c in TRUTH_COLUMNS])
+    if "scan" in cols:
+        scan = _numeric(cols, "scan", where)
+        if not np.array_equal(np.sort(scan), np.arange(scan.size)):
+            raise ValueError(
+                f"{where}: column 'scan' must hold each of 0 .. {scan.size - 1} exactly once"
+            )
+        truth = truth[np.argsort(scan, kind="stable")]
+    if truth.shape[0] == 0:
+        raise ValueError(f"{where}: holds no rows")
+    return truth
+
+
 def save_scenario(path: str | Path, scenario: Scenario) -> None:
     """Write a whole scenario (scans, truth, prior, model, config) to an NPZ archive."""
     path = Path(path)
@@ -187,7 +263,8 @@ def save_scenario(path: str | Path, scenario: Scenario) -> None:
     if scenario.config is not None:
         extra["config"] = np.array(json.dumps(scenario.config.to_dict()))
     table = _to_columns(scenario.scans, scenario.times)
-    _atomic(path, lambda tmp: np.savez_compressed(tmp, **table, **extra))
+    extra["n_scans"] = np.array(len(scenario.scans))
+    atomic_write(path, lambda tmp: np.savez_compressed(tmp, **table, **extra))
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -230,8 +307,9 @@ def load_scenario(path: str | Path) -> Scenario:
     )
 
 
-def _atomic(path: Path, write) -> None:
+def atomic_write(path: str | Path, write: Callable[[Path], object]) -> None:
     """Write to a temporary file in the same folder, then rename: no reader sees half a file."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
     try:
@@ -240,3 +318,7 @@ def _atomic(path: Path, write) -> None:
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+#: Deprecated private name kept while callers move to :func:`atomic_write`.
+_atomic = atomic_write

@@ -84,19 +84,23 @@ def target_weight(q: float, theta: np.ndarray) -> float:
     return 1.0 / (1.0 + np.exp(theta[5] - theta[3] + 0.5 * q))
 
 
+@njit(inline="always")
+def grad_term(dx: float, dy: float, theta: np.ndarray) -> tuple[float, float, float]:
+    """``(w, grad_x l_i, grad_y l_i)`` for the offset ``(dx, dy) = z_i - Hx`` (eq. (gradient))."""
+    gx = theta[0] * dx + theta[1] * dy
+    gy = theta[1] * dx + theta[2] * dy
+    w = target_weight(quad(dx, dy, theta[0], theta[1], theta[2]), theta)
+    return w, w * gx, w * gy
+
+
 @njit(cache=True)
 def gradients(
     zx: np.ndarray, zy: np.ndarray, px: float, py: float, theta: np.ndarray
 ) -> np.ndarray:
     """Per-point gradients ``grad_{Hx} l_i`` (paper eq. (gradient)) as an ``(M, 2)`` array."""
-    p00, p01, p11 = theta[0], theta[1], theta[2]
     out = np.empty((zx.shape[0], 2))
     for i in range(zx.shape[0]):
-        dx = zx[i] - px
-        dy = zy[i] - py
-        w = target_weight(quad(dx, dy, p00, p01, p11), theta)
-        out[i, 0] = w * (p00 * dx + p01 * dy)
-        out[i, 1] = w * (p01 * dx + p11 * dy)
+        _, out[i, 0], out[i, 1] = grad_term(zx[i] - px, zy[i] - py, theta)
     return out
 
 

@@ -1,4 +1,4 @@
-"""One scan of standard sequential MCMC (paper, Algorithm 1)."""
+"""One scan of sequential MCMC: standard (paper, Algorithm 1) and subsampled (Algorithm 2)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,13 @@ from numba import njit
 
 from smcmc.kernels.likelihood import loglik_sum
 from smcmc.kernels.moves import affine_noise, joint_draw, predict, refine_threshold
+from smcmc.kernels.subsample import (
+    UNIFORM_BLOCK,
+    decide,
+    exact_gap,
+    expansion_gradients,
+    range_bound,
+)
 
 
 @njit(cache=True)
@@ -79,3 +86,108 @@ def standard_scan(
         if it >= n_burn:
             kept[it - n_burn] = x
     return kept, accepted, evaluations
+
+
+@njit(cache=True)
+def subsampled_scan(
+    prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, a: np.ndarray, chol_q: np.ndarray,
+    q_prec: np.ndarray, chol_prop: np.ndarray, n_iter: int, n_burn: int, theta: np.ndarray,
+    hess_bound: float, span: float, delta: float, gamma: float, p: float, bound_mode: int,
+    use_cache: bool, audit: bool, rng,
+):
+    """Run the ``N = n_iter`` iterations of one scan with adaptive subsampling (Algorithm 2).
+
+    Both the joint draw and the refinement decide through :func:`subsample.decide` with
+    ``psi_1`` and ``psi_2`` of Algorithm 2. The proxies' expansion point ``x+`` is set twice
+    (paper, Section "Implementation Considerations"): to the predicted mean ``A mean(prev)`` at
+    the start of the scan, and to the chain's state once burn-in is over.
+
+    Returns
+    -------
+    kept : (N - N_burn, 4) kept samples.
+    accepted : (2,) accepted joint draws and refinements.
+    sizes : (N, 2) ``S`` of every joint draw and refinement.
+    looks : (N, 2) batches looked at per decision.
+    evaluations : terms ``l_i`` computed (cache hits excluded).
+    gradient_evaluations : per-point gradients computed for the proxies (``M`` per update).
+    disagreements : (2,) decisions that differ from exact MH on the full data (``audit`` only;
+        the audit's own full-data terms are not counted in ``evaluations``).
+    """
+    m = zx.shape[0]
+    kept = np.empty((n_iter - n_burn, 4))
+    accepted = np.zeros(2, dtype=np.int64)
+    sizes = np.zeros((n_iter, 2), dtype=np.int64)
+    looks = np.zeros((n_iter, 2), dtype=np.int64)
+    disagreements = np.zeros(2, dtype=np.int64)
+    evaluations = 0
+    gradient_evaluations = 0
+    perm = np.arange(m)
+    ubuf = np.empty(UNIFORM_BLOCK)
+    upos = np.full(1, UNIFORM_BLOCK)
+    cache_val = np.empty(m)
+    cache_gen = np.full(m, -1, dtype=np.int64)
+    gen = 0
+    prop_buf = np.empty(m)
+    rbuf = np.empty(m)
+    gx = np.empty(m)
+    gy = np.empty(m)
+    gstat = np.zeros(4)
+    xprev = np.empty(4)
+    x = np.empty(4)
+    xprev_s = np.empty(4)
+    xs = np.empty(4)
+    pred = np.empty(4)
+    work = np.empty(4)
+
+    predict(a, prev.sum(axis=0) / prev.shape[0], pred)
+    e0, e1 = pred[0], pred[1]
+    expansion_gradients(zx, zy, e0, e1, theta, gx, gy, gstat)
+    gradient_evaluations += m
+    joint_draw(prev, a, chol_q, rng, xprev, x, work)
+    for it in range(n_iter):
+        if it == n_burn and n_burn > 0:
+            e0, e1 = x[0], x[1]
+            expansion_gradients(zx, zy, e0, e1, theta, gx, gy, gstat)
+            gradient_evaluations += m
+        for move in range(2):
+            if move == 0:
+                joint_draw(prev, a, chol_q, rng, xprev_s, xs, work)
+                threshold = np.log(rng.random())
+            else:
+                predict(a, xprev, pred)
+                affine_noise(x, chol_prop, rng, xs)
+                threshold = refine_threshold(x, xs, pred, q_prec, np.log(rng.random()))
+            if m == 0:
+                # No data: the likelihood ratio is 1 and the decision is the prior's.
+                acc = threshold < 0.0
+            else:
+                psi = threshold / m
+                r_bound = range_bound(
+                    bound_mode, hess_bound, span, x[0], x[1], xs[0], xs[1], e0, e1,
+                    gstat[2], gstat[3],
+                )
+                proxy_mean = (gstat[0] * (xs[0] - x[0]) + gstat[1] * (xs[1] - x[1])) / m
+                acc, s, w, ev = decide(
+                    zx, zy, x[0], x[1], xs[0], xs[1], psi, r_bound, proxy_mean, gx, gy, theta,
+                    delta, gamma, p, perm, ubuf, upos, rng, use_cache, cache_val, cache_gen,
+                    gen, prop_buf, rbuf,
+                )
+                sizes[it, move] = s
+                looks[it, move] = w
+                evaluations += ev
+                if audit and (exact_gap(zx, zy, x[0], x[1], xs[0], xs[1], psi, theta) > 0.0) != acc:
+                    disagreements[move] += 1
+                if acc and use_cache:
+                    # The proposal's terms just computed are the new state's: keep them.
+                    gen += 1
+                    for t in range(s):
+                        cache_val[perm[t]] = prop_buf[t]
+                        cache_gen[perm[t]] = gen
+            if acc:
+                accepted[move] += 1
+                x[:] = xs
+                if move == 0:
+                    xprev[:] = xprev_s
+        if it >= n_burn:
+            kept[it - n_burn] = x
+    return kept, accepted, sizes, looks, evaluations, gradient_evaluations, disagreements

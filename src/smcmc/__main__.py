@@ -1,0 +1,3 @@
+from smcmc.cli import main
+
+raise SystemExit(main())

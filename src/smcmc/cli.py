@@ -1,0 +1,782 @@
+"""The ``smcmc`` command: ``smcmc simulate`` and ``smcmc track`` (``python -m smcmc`` too).
+
+Every subcommand is a :class:`Command` in :data:`COMMANDS`: a name, a one-line help, a function
+that adds its arguments to an :class:`argparse.ArgumentParser` and a function that runs it on the
+parsed namespace and returns the exit code. A new subcommand is one :func:`register_command`
+call; its heavy imports belong inside its ``run`` function so that ``smcmc --help`` stays fast.
+
+Errors follow the house rule (``DESIGN.md``): a ``ValueError`` or ``OSError`` from anywhere, and
+every usage error, is printed as one line ``smcmc: error: <message>`` on stderr with exit code 2,
+never as a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import inspect
+import json
+import math
+import re
+import sys
+import zipfile
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NoReturn
+
+import numpy as np
+
+import smcmc
+from smcmc.filters import DEFAULT_N_PARTICLES, DEFAULT_PROPOSAL_VAR
+from smcmc.io import FORMATS as SCAN_FORMATS
+from smcmc.io import read_truth, truth_format, write_truth
+from smcmc.models import STATE_DIM
+
+PROG = "smcmc"
+
+#: Exit code of every error: bad input, unreadable files, usage errors.
+EXIT_ERROR = 2
+
+# ----------------------------------------------------------------------------------------------
+# Subcommand registry
+
+
+@dataclass(frozen=True)
+class Command:
+    """One subcommand of ``smcmc``.
+
+    Attributes
+    ----------
+    name : str
+        What the user types after ``smcmc``.
+    help : str
+        One line, shown by ``smcmc --help`` and as the subcommand's description.
+    add_arguments : callable
+        ``add_arguments(parser)`` adds the subcommand's options to its parser.
+    run : callable
+        ``run(args) -> int`` does the work on the parsed namespace and returns the exit code.
+        It may raise ``ValueError`` or ``OSError``; :func:`main` turns them into one line.
+    """
+
+    name: str
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+#: The subcommands, in the order ``smcmc --help`` lists them.
+COMMANDS: list[Command] = []
+
+
+def register_command(
+    name: str,
+    help: str,
+    add_arguments: Callable[[argparse.ArgumentParser], None],
+    run: Callable[[argparse.Namespace], int],
+) -> Command:
+    """Add a subcommand to :data:`COMMANDS` (a second one of the same name is an error)."""
+    if any(c.name == name for c in COMMANDS):
+        raise ValueError(f"command {name!r} is already registered")
+    cmd = Command(name, help, add_arguments, run)
+    COMMANDS.append(cmd)
+    return cmd
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose usage errors obey the one-line rule of every other error."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_ERROR, f"{PROG}: error: {_one_line(message)}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``smcmc`` with every registered subcommand."""
+    parser = _Parser(
+        prog=PROG,
+        description="Sequential MCMC target tracking with adaptive subsampling of large scans "
+        "(De Freitas et al., FUSION 2015).",
+        allow_abbrev=False,
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {smcmc.__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for cmd in COMMANDS:
+        # Abbreviations would silently change meaning whenever an option is added later.
+        p = sub.add_parser(
+            cmd.name,
+            help=cmd.help,
+            description=cmd.help,
+            allow_abbrev=False,
+        )
+        cmd.add_arguments(p)
+        p.set_defaults(run=cmd.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``smcmc`` on ``argv`` (default ``sys.argv[1:]``) and return the exit code.
+
+    Usage errors, ``--help`` and ``--version`` raise ``SystemExit`` as argparse does; every
+    ``ValueError`` and ``OSError`` (``FileNotFoundError`` included) is printed as one line
+    ``smcmc: error: <message>`` on stderr and gives exit code 2.
+    """
+    args_in = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(_attach_negative_lists(args_in))
+    try:
+        return int(args.run(args))
+    except (ValueError, OSError) as exc:
+        print(f"{PROG}: error: {_one_line(str(exc))}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _one_line(message: str) -> str:
+    # Parser and OS messages may span lines; the contract is one line, so fold them.
+    return " ".join(message.split()) or "unknown error"
+
+
+_NEGATIVE_LIST = re.compile(r"^-\.?\d[^=]*[,\s]")
+
+
+def _attach_negative_lists(argv: list[str]) -> list[str]:
+    """Turn ``--opt -1,2`` into ``--opt=-1,2``.
+
+    argparse takes a lone negative number as a value but reads ``-10,-10,1,1`` as an unknown
+    option, so vector options such as ``--initial-state`` would otherwise need the ``=`` form.
+    """
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        if tok == "--":
+            out.extend(argv[i:])
+            break
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if (
+            tok.startswith("--")
+            and "=" not in tok
+            and nxt is not None
+            and _NEGATIVE_LIST.match(nxt)
+        ):
+            out.append(f"{tok}={nxt}")
+            i += 2
+        else:
+            out.append(tok)
+            i += 1
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# Argument types: they raise ArgumentTypeError, which argparse reports as
+# "argument --opt: <message>", so the user sees which option is wrong.
+
+
+def _numbers(text: str) -> list[float]:
+    parts = [p for p in re.split(r"[,\s]+", text.strip()) if p]
+    if not parts:
+        raise argparse.ArgumentTypeError("expected comma-separated numbers, got nothing")
+    out = []
+    for p in parts:
+        try:
+            out.append(float(p))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{p!r} is not a number") from None
+    return out
+
+
+def _vector(n: int) -> Callable[[str], np.ndarray]:
+    def parse(text: str) -> np.ndarray:
+        vals = _numbers(text)
+        if len(vals) != n:
+            raise argparse.ArgumentTypeError(f"expected {n} comma-separated numbers, got {text!r}")
+        return np.array(vals)
+
+    return parse
+
+
+def _meas_cov(text: str) -> np.ndarray:
+    vals = _numbers(text)
+    if len(vals) == 1:
+        return vals[0] * np.eye(2)
+    if len(vals) == 3:
+        xx, xy, yy = vals
+        return np.array([[xx, xy], [xy, yy]])
+    if len(vals) == 4:
+        return np.array(vals).reshape(2, 2)
+    raise argparse.ArgumentTypeError(
+        f"expected 1 (sigma_z^2), 3 (xx,xy,yy) or 4 (full 2x2) numbers, got {len(vals)}"
+    )
+
+
+def _state_cov(text: str) -> np.ndarray:
+    vals = _numbers(text)
+    if len(vals) == STATE_DIM:
+        return np.diag(vals)
+    if len(vals) == STATE_DIM**2:
+        return np.array(vals).reshape(STATE_DIM, STATE_DIM)
+    raise argparse.ArgumentTypeError(
+        f"expected {STATE_DIM} (diagonal) or {STATE_DIM**2} (full 4x4) numbers, got {len(vals)}"
+    )
+
+
+def _seed(text: str) -> int:
+    try:
+        val = int(text)
+    except ValueError:
+        val = -1
+    if val < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
+    return val
+
+
+# ----------------------------------------------------------------------------------------------
+# Scenario options, shared by `simulate` and `track`
+
+
+@dataclass(frozen=True)
+class _Option:
+    field: str
+    flag: str
+    type: Callable[[str], Any]
+    metavar: str
+    help: str
+
+
+def _fmt(val: Any) -> str:
+    arr = np.asarray(val, dtype=float)
+    if arr.ndim == 2 and np.array_equal(arr, np.diag(np.diag(arr))):
+        arr = np.diag(arr)
+        prefix = "diag "
+    else:
+        prefix = ""
+    return prefix + ",".join(f"{x:g}" for x in arr.ravel())
+
+
+#: Every ScenarioConfig field as a command-line option (field, flag, type, metavar, help).
+#: Their defaults are None, so that a run knows which ones the user really gave.
+SCENARIO_OPTIONS: tuple[_Option, ...] = (
+    _Option("n_steps", "--n-steps", int, "T", "number of scans T"),
+    _Option("dt", "--dt", float, "TS", "sampling interval T_s"),
+    _Option("sigma_x", "--sigma-x", float, "S", "process noise intensity sigma_x"),
+    _Option("lambda_target", "--lambda-target", float, "L", "mean target points per scan"),
+    _Option("lambda_clutter", "--lambda-clutter", float, "L", "mean clutter points per scan"),
+    _Option("clutter_area", "--clutter-area", float, "A", "area A_C of the clutter square"),
+    _Option("clutter_center", "--clutter-center", _vector(2), "X,Y", "centre of the clutter"),
+    _Option(
+        "meas_cov",
+        "--meas-cov",
+        _meas_cov,
+        "V[,..]",
+        "measurement covariance Sigma: 1 number (sigma_z^2 I), 3 (xx,xy,yy) or 4 (full)",
+    ),
+    _Option(
+        "initial_state",
+        "--initial-state",
+        _vector(STATE_DIM),
+        "X,Y,VX,VY",
+        "true x_0, one interval before the first scan; also the default prior mean",
+    ),
+    _Option(
+        "prior_cov",
+        "--prior-cov",
+        _state_cov,
+        "V[,..]",
+        "prior covariance of x_0: 4 numbers (diagonal) or 16 (full 4x4)",
+    ),
+)
+
+
+def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
+    defaults = smcmc.ScenarioConfig()
+    group = parser.add_argument_group(
+        "scenario", "the paper's scenario by default (Section 'Parameters')"
+    )
+    for opt in SCENARIO_OPTIONS:
+        group.add_argument(
+            opt.flag,
+            dest=opt.field,
+            type=opt.type,
+            metavar=opt.metavar,
+            default=None,
+            # The help shows the real default, read from ScenarioConfig so it cannot drift.
+            help=f"{opt.help} (default: {_fmt(getattr(defaults, opt.field))})",
+        )
+
+
+def _scenario_given(args: argparse.Namespace) -> dict[str, Any]:
+    """The scenario options the user gave, as ScenarioConfig keyword arguments."""
+    return {
+        o.field: getattr(args, o.field)
+        for o in SCENARIO_OPTIONS
+        if getattr(args, o.field) is not None
+    }
+
+
+def _reject_given(args: argparse.Namespace, fields: Sequence[str], reason: str) -> None:
+    flags = {o.field: o.flag for o in SCENARIO_OPTIONS} | {
+        "prior_mean": "--prior-mean",
+        "scenario_seed": "--scenario-seed",
+        "truth": "--truth",
+    }
+    given = [flags.get(f, f) for f in fields if getattr(args, f, None) is not None]
+    if given:
+        raise ValueError(f"{', '.join(given)}: {reason}")
+
+
+# ----------------------------------------------------------------------------------------------
+# smcmc simulate
+
+
+def _add_simulate_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--out",
+        required=True,
+        metavar="FILE",
+        help="output file: .npz holds the whole scenario (scans, truth, prior, model, config); "
+        ".csv or .parquet hold the scans (columns scan,x,y)",
+    )
+    parser.add_argument(
+        "--seed", type=_seed, default=0, metavar="S", help="simulation seed (default: 0)"
+    )
+    parser.add_argument(
+        "--truth-out",
+        metavar="FILE",
+        help="also write the true states (columns scan,x,y,vx,vy) to this .csv or .parquet",
+    )
+    _add_scenario_arguments(parser)
+
+
+def _run_simulate(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    # Check every output name before simulating, so that no run leaves half of its files.
+    if out.suffix.lower() not in SCAN_FORMATS:
+        raise ValueError(f"--out must end in one of {', '.join(SCAN_FORMATS)}; got {out.name!r}")
+    truth_out = None if args.truth_out is None else Path(args.truth_out)
+    if truth_out is not None:
+        truth_format(truth_out, "--truth-out")
+        if truth_out.resolve() == out.resolve():
+            raise ValueError("--truth-out must differ from --out")
+    scenario = smcmc.simulate(smcmc.ScenarioConfig(**_scenario_given(args)), args.seed)
+    n_points = int(scenario.n_points.sum())
+    what = f"{scenario.n_steps} scans ({n_points} points, seed {args.seed})"
+    if out.suffix.lower() == ".npz":
+        smcmc.save_scenario(out, scenario)
+        msg = f"wrote scenario: {what} with truth, prior, model and config to {out}"
+    else:
+        smcmc.write_scans(out, scenario.scans)
+        msg = f"wrote {what} to {out}"
+    if truth_out is not None:
+        write_truth(truth_out, scenario.truth, "--truth-out")
+        msg += f"; truth to {truth_out}"
+    print(msg)
+    return 0
+
+
+# ----------------------------------------------------------------------------------------------
+# smcmc track
+
+
+#: Which command-line options each method accepts, as (track keyword, namespace attribute).
+#: Only these are passed to ``track`` for that method, and only when given, so the library's
+#: defaults apply otherwise. A method missing here gets ``n_iter``/``n_burn`` only; when a new
+#: method or option appears, add a row (and the option in ``_add_track_arguments``).
+METHOD_OPTIONS: dict[str, tuple[tuple[str, str], ...]] = {
+    "standard": (("proposal_cov", "proposal_var"),),
+    "subsampled": (
+        ("proposal_cov", "proposal_var"),
+        ("delta", "delta"),
+        ("gamma", "gamma"),
+        ("p", "p"),
+        ("bound", "bound"),
+        ("cache", "cache"),
+        ("audit", "audit"),
+    ),
+    "bootstrap": (("n_particles", "n_particles"),),
+    "kalman": (),
+}
+
+
+def _track_default(name: str) -> Any:
+    return inspect.signature(smcmc.track).parameters[name].default
+
+
+def _add_track_arguments(parser: argparse.ArgumentParser) -> None:
+    names = smcmc.methods()
+    data = parser.add_argument_group("data")
+    data.add_argument(
+        "--scans",
+        metavar="FILE",
+        help="scans to track: a scenario .npz written by 'smcmc simulate' (model, prior and "
+        "truth from the file), or a .csv/.parquet/.npz table with columns scan,x,y[,time] "
+        "(model and prior from the options below); without it, a scenario is simulated",
+    )
+    data.add_argument(
+        "--truth",
+        metavar="FILE",
+        help="true states for the RMSE: .csv/.parquet with columns x,y,vx,vy, one row per scan "
+        "(optional 0-based scan column)",
+    )
+    data.add_argument(
+        "--scenario-seed",
+        type=_seed,
+        default=None,
+        metavar="S",
+        help="seed of the simulated scenario when no --scans is given (default: 0)",
+    )
+    data.add_argument(
+        "--prior-mean",
+        type=_vector(STATE_DIM),
+        default=None,
+        metavar="X,Y,VX,VY",
+        help="prior mean of x_0 (default: --initial-state)",
+    )
+
+    filt = parser.add_argument_group("filter")
+    default_method = _track_default("method")
+    filt.add_argument(
+        "--method",
+        choices=names,
+        default=default_method,
+        help=f"filter (default: {default_method})",
+    )
+    filt.add_argument(
+        "--compare",
+        nargs="+",
+        choices=names,
+        default=None,
+        metavar="METHOD",
+        help=f"also run these methods on the same scans and seed ({', '.join(names)})",
+    )
+    filt.add_argument("--seed", type=_seed, default=0, metavar="S", help="filter seed (default: 0)")
+    n_iter, n_burn = _track_default("n_iter"), _track_default("n_burn")
+    filt.add_argument(
+        "--n-iter",
+        type=int,
+        default=None,
+        metavar="N",
+        help=f"MH iterations per scan N (default: {n_iter})",
+    )
+    filt.add_argument(
+        "--n-burn",
+        type=int,
+        default=None,
+        metavar="B",
+        help=f"burn-in N_burn < N (default: {n_burn}, or N * {n_burn}/{n_iter} with --n-iter)",
+    )
+    filt.add_argument(
+        "--proposal-var",
+        type=float,
+        default=None,
+        metavar="V",
+        help="refinement random-walk variance, Sigma_q = V I; MCMC methods only (default: "
+        f"{DEFAULT_PROPOSAL_VAR:g})",
+    )
+    filt.add_argument(
+        "--n-particles",
+        type=int,
+        default=None,
+        metavar="P",
+        help=f"particles of the bootstrap filter; bootstrap only (default: {DEFAULT_N_PARTICLES})",
+    )
+
+    from smcmc.filters import SUBSAMPLE_DEFAULTS
+    from smcmc.kernels.subsample import BOUND_MODES
+
+    sub = parser.add_argument_group("subsampling (method subsampled; the paper's Algorithm 3)")
+    sub.add_argument(
+        "--delta",
+        type=float,
+        default=None,
+        metavar="D",
+        help=f"error probability per decision, 0 < D < 1 (default: {SUBSAMPLE_DEFAULTS['delta']})",
+    )
+    sub.add_argument(
+        "--gamma",
+        type=float,
+        default=None,
+        metavar="G",
+        help=f"batch growth factor, G > 1 (default: {SUBSAMPLE_DEFAULTS['gamma']})",
+    )
+    sub.add_argument(
+        "--p",
+        type=float,
+        default=None,
+        metavar="P",
+        help=f"exponent of the delta_w schedule, P > 1 (default: {SUBSAMPLE_DEFAULTS['p']:g})",
+    )
+    sub.add_argument(
+        "--bound",
+        choices=tuple(BOUND_MODES),
+        default=None,
+        help=f"range bound (default: {SUBSAMPLE_DEFAULTS['bound']})",
+    )
+    sub.add_argument(
+        "--no-cache",
+        dest="cache",
+        action="store_const",
+        const=False,
+        default=None,
+        help="recompute current-state terms instead of reusing them (same decisions, more work)",
+    )
+    sub.add_argument(
+        "--audit",
+        action="store_const",
+        const=True,
+        default=None,
+        help="also make every decision on the full data and report how often they differ",
+    )
+
+    _add_scenario_arguments(parser)
+
+    out = parser.add_argument_group("output")
+    out.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
+    out.add_argument(
+        "--plot",
+        metavar="FILE.png",
+        help="save a figure: scan points, true and estimated trajectories, last scan's particles",
+    )
+    out.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
+@dataclass(frozen=True)
+class _TrackInput:
+    """The problem to track: ``track`` keyword arguments, plus what the output needs."""
+
+    data: dict[str, Any]
+    scans: tuple[np.ndarray, ...]
+    source: str
+
+
+def _is_scenario_archive(path: Path) -> bool:
+    if path.suffix.lower() != ".npz" or not path.is_file():
+        return False
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            return "model" in f.files
+    except (OSError, ValueError, zipfile.BadZipFile):
+        return False  # read_scans will say what is wrong with the file
+
+
+def _track_input(args: argparse.Namespace) -> _TrackInput:
+    given = _scenario_given(args)
+    truth = None if args.truth is None else read_truth(args.truth, "--truth")
+    if args.scans is None:
+        _reject_given(
+            args, ["truth"], "applies only with --scans; a simulated scenario has its own"
+        )
+        seed = 0 if args.scenario_seed is None else args.scenario_seed
+        scenario = smcmc.simulate(smcmc.ScenarioConfig(**given), seed)
+        if args.prior_mean is not None:
+            scenario = dataclasses.replace(scenario, prior_mean=args.prior_mean)
+        return _TrackInput({"scenario": scenario}, scenario.scans, f"simulated, seed {seed}")
+
+    _reject_given(args, ["scenario_seed"], "applies only without --scans")
+    path = Path(args.scans)
+    if _is_scenario_archive(path):
+        # The archive fixes model and prior; silently ignoring options would mislead.
+        _reject_given(
+            args,
+            [*given, "prior_mean"],
+            f"cannot be combined with the scenario archive {str(path)!r}, which holds its own "
+            "model and prior",
+        )
+        with _naming_file(path):
+            scenario = smcmc.load_scenario(path)
+        data: dict[str, Any] = {"scenario": scenario}
+        if truth is not None:
+            data["truth"] = truth
+        return _TrackInput(data, scenario.scans, str(path))
+
+    # Building the config validates every option and names the one that is wrong.
+    config = smcmc.ScenarioConfig(**given)
+    try:
+        with _naming_file(path):
+            scan_data = smcmc.read_scans(path, n_scans=given.get("n_steps"))
+    except ValueError as exc:
+        # read_scans calls it n_scans; here the user set it with --n-steps.
+        if str(exc).startswith("n_scans"):
+            raise ValueError(f"--n-steps: {exc}") from None
+        raise
+    data = {
+        "scans": scan_data.scans,
+        "model": config.model,
+        "prior_mean": config.prior_mean if args.prior_mean is None else args.prior_mean,
+        "prior_cov": config.prior_cov,
+        "times": scan_data.times,
+        "truth": truth,
+    }
+    return _TrackInput(data, scan_data.scans, str(path))
+
+
+@contextlib.contextmanager
+def _naming_file(path: Path) -> Iterator[None]:
+    """Make sure an error while reading ``path`` says which file it was about.
+
+    Some parser errors (pandas' ``EmptyDataError``, ``ParserError``) are ValueErrors that
+    ``read_scans`` passes on unchanged, without the file name.
+    """
+    try:
+        yield
+    except ValueError as exc:
+        msg = str(exc)
+        if str(path) not in msg and not msg.startswith("n_scans"):
+            raise ValueError(f"--scans {str(path)!r}: {msg}") from None
+        raise
+
+
+def _method_options(method: str, args: argparse.Namespace) -> dict[str, Any]:
+    return {
+        kw: getattr(args, attr)
+        for kw, attr in METHOD_OPTIONS.get(method, ())
+        if getattr(args, attr) is not None
+    }
+
+
+def _iteration_options(args: argparse.Namespace) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if args.n_iter is not None:
+        out["n_iter"] = args.n_iter
+    if args.n_burn is not None:
+        out["n_burn"] = args.n_burn
+    elif args.n_iter is not None and args.n_iter > 0:
+        # Keep track's default burn-in proportion, so that --n-iter alone is never rejected.
+        out["n_burn"] = args.n_iter * _track_default("n_burn") // _track_default("n_iter")
+    return out
+
+
+@contextlib.contextmanager
+def _progress(total: int, desc: str, enabled: bool) -> Iterator[Callable[[int], None] | None]:
+    if not enabled:
+        yield None
+        return
+    from tqdm import tqdm
+
+    with tqdm(total=total, desc=desc, unit="scan", file=sys.stderr, dynamic_ncols=True) as bar:
+        yield lambda done: bar.update(done - bar.n)
+
+
+def _run_track(args: argparse.Namespace) -> int:
+    method_names = [args.method]
+    for m in args.compare or ():
+        if m not in method_names:
+            method_names.append(m)
+    plot_path = None
+    if args.plot is not None:
+        from smcmc import plotting
+
+        # Fail on a bad figure name before the tracking, not after it.
+        plot_path = plotting.check_figure_path(args.plot)
+    inp = _track_input(args)
+    show = not args.no_progress and not args.json and sys.stderr.isatty()
+    iters = _iteration_options(args)
+    results = []
+    for m in method_names:
+        with _progress(len(inp.scans), m, show) as tick:
+            results.append(
+                smcmc.track(
+                    method=m,
+                    seed=args.seed,
+                    progress=tick,
+                    **iters,
+                    **_method_options(m, args),
+                    **inp.data,
+                )
+            )
+    if plot_path is not None:
+        plotting.plot_result(plot_path, results[0], inp.scans)
+    if args.json:
+        summary = results[0].summary()
+        if args.compare:
+            summary["compare"] = [r.summary() for r in results[1:]]
+        print(json.dumps(_json_ready(summary), default=str))
+    else:
+        n_points = np.array([s.shape[0] for s in inp.scans])
+        print(
+            f"{len(inp.scans)} scans, {n_points.mean():.1f} points per scan on average "
+            f"({inp.source}); seed {args.seed}"
+        )
+        print(_table(results, ratios=bool(args.compare)))
+        for r in results:
+            audit = r.diagnostics.get("audit")
+            if audit:
+                print(
+                    f"audit ({r.method}): {sum(audit['disagreements'].values())} of "
+                    f"{audit['decisions']} decisions differ from exact MH "
+                    f"(fraction {audit['disagreement_fraction']:.4f}, delta {r.options['delta']})"
+                )
+        if plot_path is not None:
+            print(f"figure written to {plot_path}")
+    return 0
+
+
+def _json_ready(val: Any) -> Any:
+    # JSON has no NaN or infinity; strict parsers reject Python's extension, so write null.
+    if isinstance(val, dict):
+        return {str(k): _json_ready(x) for k, x in val.items()}
+    if isinstance(val, (list, tuple)):
+        return [_json_ready(x) for x in val]
+    if isinstance(val, np.ndarray):
+        return _json_ready(val.tolist())
+    if isinstance(val, np.generic):
+        val = val.item()
+    if isinstance(val, float) and not math.isfinite(val):
+        return None
+    return val
+
+
+def _ratio(val: float | None, ref: float | None) -> str:
+    if val is None or ref is None or not ref or not math.isfinite(val / ref):
+        return "-"
+    return f"{val / ref:.2f}"
+
+
+def _table(results: Sequence[smcmc.TrackResult], ratios: bool) -> str:
+    """Side-by-side summary; with ``ratios``, RMSE, cost and time relative to the first row."""
+    head = ["method", "mean RMSE", "D", "likelihood evals", "seconds"]
+    if ratios:
+        head += ["RMSE ratio", "evals ratio", "time ratio"]
+    ref = results[0]
+    rows = []
+    for r in results:
+        rmse = r.mean_rmse
+        row = [
+            r.method,
+            "-" if rmse is None else f"{rmse:.4f}",
+            f"{r.subsample_fraction:.4f}",
+            f"{r.likelihood_evaluations:,}",
+            f"{r.seconds:.3f}",
+        ]
+        if ratios:
+            row += [
+                _ratio(rmse, ref.mean_rmse),
+                _ratio(r.likelihood_evaluations, ref.likelihood_evaluations),
+                _ratio(r.seconds, ref.seconds),
+            ]
+        rows.append(row)
+    widths = [max(len(x) for x in col) for col in zip(head, *rows, strict=True)]
+
+    def line(cells: Sequence[str]) -> str:
+        first = cells[0].ljust(widths[0])
+        rest = (c.rjust(w) for c, w in zip(cells[1:], widths[1:], strict=True))
+        return "  ".join([first, *rest])
+
+    return "\n".join([line(head), *(line(r) for r in rows)])
+
+
+# ----------------------------------------------------------------------------------------------
+
+register_command(
+    "simulate",
+    "Simulate a scenario and write its scans (and truth) to a file.",
+    _add_simulate_arguments,
+    _run_simulate,
+)
+register_command(
+    "track",
+    "Track a simulated scenario or scans from a file, and report accuracy and cost.",
+    _add_track_arguments,
+    _run_track,
+)

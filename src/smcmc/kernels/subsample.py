@@ -1,0 +1,200 @@
+"""The adaptive subsampling routine (paper, Algorithm 3) and its pieces.
+
+One MH decision compares the full-data mean log-likelihood ratio ``Lambda^{M}`` with a
+threshold ``psi``. The routine draws points without replacement in growing batches, keeps the
+running mean ``Lambda`` and variance ``V`` of the *proxy-corrected* terms
+
+    r_i = l_i(x*) - l_i(x) - wp_i,      wp_i = grad l_i(x+)^T H (x* - x)     (eq. proxycalc)
+
+and stops at look ``w`` as soon as the empirical Bernstein bound (Audibert et al. 2009)
+
+    c = sqrt(2 V log(3/delta_w) / S) + 3 R log(3/delta_w) / S,   delta_w = (p-1)/(p w^p) delta
+
+separates ``Lambda + (1/M) sum_i wp_i`` from ``psi``, or when ``S = M`` (then the decision is
+exact). ``R`` bounds the range of the ``r_i`` over *all* ``M`` points without looking at them:
+see :func:`range_bound`. The proxy sum over all points is ``G^T H(x* - x)`` with ``G`` the stored
+gradient sum, so no step of a decision costs ``O(M)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from smcmc.kernels.likelihood import grad_term, log_term
+
+#: Range-bound modes (:func:`range_bound`).
+BOUND_TAYLOR, BOUND_DATA_FREE, BOUND_TIGHTER = 0, 1, 2
+BOUND_MODES = {"taylor": BOUND_TAYLOR, "data-free": BOUND_DATA_FREE, "tighter": BOUND_TIGHTER}
+
+#: Uniforms drawn per refill of the bulk buffer used for the without-replacement draws.
+UNIFORM_BLOCK = 4096
+
+
+@njit(inline="always")
+def look_delta(w: int, delta: float, p: float) -> float:
+    """``delta_w = (p - 1) / (p w^p) delta``; ``sum_{w >= 1} delta_w <= delta`` for ``p > 1``."""
+    return (p - 1.0) / (p * w**p) * delta
+
+
+@njit(inline="always")
+def bernstein_radius(var: float, s: int, rng_bound: float, delta_w: float) -> float:
+    """Empirical Bernstein half-width ``c`` (paper eq. (ct)) for ``s`` draws of variance ``var``."""
+    log_term_ = math.log(3.0 / delta_w)
+    return math.sqrt(2.0 * var * log_term_ / s) + 3.0 * rng_bound * log_term_ / s
+
+
+@njit(inline="always")
+def range_bound(
+    mode: int, hess_bound: float, span: float, x0: float, x1: float, xs0: float, xs1: float,
+    e0: float, e1: float, gspan0: float, gspan1: float,
+) -> float:
+    """Upper bound on ``max_i r_i - min_i r_i`` for the move ``x -> x*``.
+
+    * Taylor (paper eq. (UB)): the first-order remainder ``B(x)`` at distance ``h`` from the
+      expansion point ``x+`` obeys ``|B| <= Y h^2 / 2`` (Taylor-Lagrange), and every ``r_i`` is
+      ``B_i(x*) - B_i(x)``, so ``R <= Y (|H(x - x+)|^2 + |H(x* - x+)|^2)``.
+    * Data-free: every ``l_i`` lies in ``[log c, log(a + c)]`` (width ``span``), so
+      ``l_i(x*) - l_i(x)`` spans at most ``2 span``; the proxies ``g_i^T d`` span at most
+      ``|d_x| gspan_x + |d_y| gspan_y`` with ``gspan`` the extent of the stored gradients.
+      It wins when the move is far from ``x+`` (Taylor grows quadratically) or ``Sigma`` is
+      peaked (``Y`` is large); Taylor wins for local moves near ``x+``.
+    """
+    d0, d1 = xs0 - x0, xs1 - x1
+    taylor = hess_bound * ((x0 - e0) ** 2 + (x1 - e1) ** 2 + (xs0 - e0) ** 2 + (xs1 - e1) ** 2)
+    if mode == 0:
+        return taylor
+    free = 2.0 * span + abs(d0) * gspan0 + abs(d1) * gspan1
+    if mode == 1:
+        return free
+    return min(taylor, free)
+
+
+@njit(cache=True)
+def decide(
+    zx: np.ndarray, zy: np.ndarray, x0: float, x1: float, xs0: float, xs1: float,
+    psi: float, rng_bound: float, proxy_mean: float, gx: np.ndarray, gy: np.ndarray,
+    theta: np.ndarray, delta: float, gamma: float, p: float,
+    perm: np.ndarray, ubuf: np.ndarray, upos: np.ndarray, rng,
+    use_cache: bool, cache_val: np.ndarray, cache_gen: np.ndarray, gen: int,
+    prop_buf: np.ndarray, rbuf: np.ndarray,
+):
+    """One subsampled MH decision (Algorithm 3).
+
+    Parameters
+    ----------
+    zx, zy : the scan's points.
+    x0, x1, xs0, xs1 : positions of the current and proposed states.
+    psi : the threshold ``psi`` in mean form (``M psi`` divided by ``M``).
+    rng_bound : ``R``, from :func:`range_bound`.
+    proxy_mean : ``(1/M) sum_i wp_i = G^T H(x* - x) / M``.
+    gx, gy : per-point gradients at the expansion point.
+    perm : index permutation; positions ``[0, S)`` hold the points drawn so far. It persists
+        between decisions: a partial Fisher-Yates shuffle from any permutation is uniform.
+    ubuf, upos : bulk buffer of uniforms and its read position (refilled from ``rng``).
+    use_cache, cache_val, cache_gen, gen : terms ``l_i(x)`` of the current state are reused
+        when ``cache_gen[i] == gen``, and stored when computed.
+    prop_buf, rbuf : work buffers of length ``M`` (``l_i(x*)`` and ``r_i`` in draw order).
+
+    Returns
+    -------
+    accept : bool, ``Lambda + proxy_mean > psi``.
+    s : points drawn, ``S_{m,k}``.
+    looks : batches looked at, ``w``.
+    evaluations : terms ``l_i`` computed (cache hits excluded).
+    """
+    m = zx.shape[0]
+    s = 0
+    b = 1
+    w = 0
+    mean = 0.0
+    m2 = 0.0
+    evaluations = 0
+    d0 = xs0 - x0
+    d1 = xs1 - x1
+    while True:
+        w += 1
+        # Draw the batch without replacement and evaluate its proxy-corrected terms.
+        bsum = 0.0
+        for t in range(s, b):
+            if upos[0] == ubuf.shape[0]:
+                ubuf[:] = rng.random(ubuf.shape[0])
+                upos[0] = 0
+            j = t + int(ubuf[upos[0]] * (m - t))
+            upos[0] += 1
+            i = perm[j]
+            perm[j] = perm[t]
+            perm[t] = i
+            lp = log_term(zx[i] - xs0, zy[i] - xs1, theta)
+            evaluations += 1
+            if use_cache and cache_gen[i] == gen:
+                lc = cache_val[i]
+            else:
+                lc = log_term(zx[i] - x0, zy[i] - x1, theta)
+                evaluations += 1
+                if use_cache:
+                    cache_val[i] = lc
+                    cache_gen[i] = gen
+            prop_buf[t] = lp
+            r = lp - lc - (gx[i] * d0 + gy[i] * d1)
+            rbuf[t] = r
+            bsum += r
+        # Merge the batch into the running mean and variance (Chan et al.'s pairwise update):
+        # one division per look, not per point, and as stable as Welford's recursion.
+        nb = b - s
+        bmean = bsum / nb
+        bm2 = 0.0
+        for t in range(s, b):
+            dev = rbuf[t] - bmean
+            bm2 += dev * dev
+        diff = bmean - mean
+        mean += diff * nb / b
+        m2 += bm2 + diff * diff * s * nb / b
+        s = b
+        # Population variance, as in Audibert et al.'s empirical Bernstein bound.
+        var = max(m2 / s, 0.0)
+        c = bernstein_radius(var, s, rng_bound, look_delta(w, delta, p))
+        gap = mean + proxy_mean - psi
+        if abs(gap) >= c or s == m:
+            return gap > 0.0, s, w, evaluations
+        b = min(m, int(math.ceil(gamma * s)))
+
+
+@njit(cache=True)
+def exact_gap(
+    zx: np.ndarray, zy: np.ndarray, x0: float, x1: float, xs0: float, xs1: float,
+    psi: float, theta: np.ndarray,
+) -> float:
+    """``Lambda^{M} - psi`` on the full data: the audit's reference decision is ``> 0``."""
+    m = zx.shape[0]
+    acc = 0.0
+    for i in range(m):
+        acc += log_term(zx[i] - xs0, zy[i] - xs1, theta) - log_term(zx[i] - x0, zy[i] - x1, theta)
+    return acc / m - psi
+
+
+@njit(cache=True)
+def expansion_gradients(
+    zx: np.ndarray, zy: np.ndarray, e0: float, e1: float, theta: np.ndarray,
+    gx: np.ndarray, gy: np.ndarray, out: np.ndarray,
+) -> None:
+    """Store every ``grad l_i(x+)`` in ``gx, gy`` and write ``[G_x, G_y, span_x, span_y]`` to
+    ``out``: the gradient sum (for the O(1) proxy sum) and the extent of the gradients (for the
+    data-free range bound)."""
+    sx = sy = 0.0
+    lo0 = lo1 = np.inf
+    hi0 = hi1 = -np.inf
+    for i in range(zx.shape[0]):
+        _, g0, g1 = grad_term(zx[i] - e0, zy[i] - e1, theta)
+        gx[i] = g0
+        gy[i] = g1
+        sx += g0
+        sy += g1
+        lo0, hi0 = min(lo0, g0), max(hi0, g0)
+        lo1, hi1 = min(lo1, g1), max(hi1, g1)
+    out[0] = sx
+    out[1] = sy
+    out[2] = hi0 - lo0 if zx.shape[0] else 0.0
+    out[3] = hi1 - lo1 if zx.shape[0] else 0.0

@@ -1,0 +1,198 @@
+"""Figures of a tracking run: scan points, true and estimated trajectories, last particle cloud.
+
+Pure functions: arrays (or a :class:`~smcmc.filters.TrackResult`) and a path in, a file out.
+They draw on a :class:`matplotlib.figure.Figure` with the Agg canvas and never touch
+``matplotlib.pyplot``, so they change no global state and need no display.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from matplotlib.backend_bases import FigureCanvasBase
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Ellipse
+
+from smcmc.io import atomic_write
+
+if TYPE_CHECKING:
+    from smcmc.filters import TrackResult
+
+#: Half-width of the covariance ellipse drawn when there are no particles, in standard deviations.
+ELLIPSE_SIGMAS = 2.0
+
+
+def check_figure_path(path: str | Path) -> Path:
+    """Return ``path`` as a :class:`~pathlib.Path` if matplotlib can write its format.
+
+    Raises
+    ------
+    ValueError
+        The suffix is missing or names no format matplotlib supports (``.png``, ``.pdf``,
+        ``.svg``, ...).
+    """
+    path = Path(path)
+    fmt = path.suffix.lower().lstrip(".")
+    supported = FigureCanvasBase.get_supported_filetypes()
+    if fmt not in supported:
+        raise ValueError(
+            f"--plot: figure file must end in one of "
+            f"{', '.join('.' + f for f in sorted(supported))}; got {path.name!r}"
+        )
+    return path
+
+
+def plot_track(
+    path: str | Path,
+    scans: Sequence[np.ndarray],
+    estimates: np.ndarray,
+    *,
+    truth: np.ndarray | None = None,
+    particles: np.ndarray | None = None,
+    covariance: np.ndarray | None = None,
+    method: str | None = None,
+    mean_rmse: float | None = None,
+    dpi: int = 120,
+) -> Path:
+    """Save a figure of one tracking run.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file; its suffix chooses the format (``.png`` recommended).
+    scans : sequence of ndarray
+        ``scans[k]`` is the ``(M_k, 2)`` array of points of scan ``k + 1``. Every scan is drawn
+        in light grey, the last one darker.
+    estimates : ndarray, shape (T, 4)
+        Estimated states; their positions form the estimated trajectory.
+    truth : ndarray, shape (T, 4), optional
+        True states, drawn as the true trajectory.
+    particles : ndarray, shape (N_p, 4), optional
+        The particle cloud (or kept chain states) of the last scan.
+    covariance : ndarray, shape (4, 4), optional
+        Posterior covariance of the last scan, drawn as a ``2 sigma`` ellipse of the position
+        when there are no particles (the Kalman filter's case).
+    method : str, optional
+        Method name for the title.
+    mean_rmse : float, optional
+        Position RMSE averaged over scans, for the title.
+    dpi : int
+        Resolution of raster formats.
+
+    Returns
+    -------
+    Path
+        ``path``, written atomically (no reader sees half a file).
+
+    Notes
+    -----
+    The axes are zoomed on the trajectories and the particles rather than on the whole clutter
+    region, where the paper's target (a 30-unit track in a 200-unit square) would be a speck.
+    """
+    path = check_figure_path(path)
+    est = np.asarray(estimates, dtype=float)
+    fig = Figure(figsize=(7.0, 6.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+
+    earlier = [np.asarray(s, dtype=float).reshape(-1, 2) for s in scans[:-1]]
+    earlier = [s for s in earlier if s.size]
+    if earlier:
+        pts = np.concatenate(earlier)
+        # Rasterized: tens of thousands of markers would make vector formats huge.
+        ax.scatter(pts[:, 0], pts[:, 1], s=2, c="0.85", lw=0, rasterized=True, label="scan points")
+    if len(scans):
+        last = np.asarray(scans[-1], dtype=float).reshape(-1, 2)
+        if last.size:
+            ax.scatter(
+                last[:, 0],
+                last[:, 1],
+                s=3,
+                c="0.55",
+                lw=0,
+                rasterized=True,
+                label=f"scan {len(scans)} points",
+            )
+
+    extent = [est[:, :2]]
+    if truth is not None:
+        tr = np.asarray(truth, dtype=float)
+        ax.plot(tr[:, 0], tr[:, 1], "-o", color="black", ms=3, lw=1.2, label="truth")
+        extent.append(tr[:, :2])
+    ax.plot(est[:, 0], est[:, 1], "-x", color="tab:red", ms=4, lw=1.2, label="estimate")
+    if particles is not None:
+        cloud = np.asarray(particles, dtype=float)
+        ax.scatter(
+            cloud[:, 0],
+            cloud[:, 1],
+            s=4,
+            c="tab:blue",
+            alpha=0.35,
+            lw=0,
+            label=f"particles, scan {est.shape[0]}",
+        )
+        extent.append(cloud[:, :2])
+    elif covariance is not None:
+        ellipse = _ellipse(est[-1, :2], np.asarray(covariance, dtype=float)[:2, :2])
+        ax.add_patch(ellipse)
+        extent.append(est[-1:, :2] + np.array([[-1.0, -1.0], [1.0, 1.0]]) * ellipse.width / 2)
+
+    _zoom(ax, np.concatenate(extent))
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    rmse = "n/a" if mean_rmse is None or not math.isfinite(mean_rmse) else f"{mean_rmse:.4g}"
+    ax.set_title(f"{method or 'track'}: mean position RMSE {rmse}")
+    ax.legend(loc="best", fontsize="small", markerscale=2)
+    fmt = path.suffix.lower().lstrip(".")
+    atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi))
+    return path
+
+
+def plot_result(path: str | Path, result: TrackResult, scans: Sequence[np.ndarray]) -> Path:
+    """:func:`plot_track` of a :class:`~smcmc.filters.TrackResult` and the scans it tracked."""
+    particles = None if result.particles is None else result.particles[-1]
+    return plot_track(
+        path,
+        scans,
+        result.estimates,
+        truth=result.truth,
+        particles=particles,
+        covariance=result.covariances[-1],
+        method=result.method,
+        mean_rmse=result.mean_rmse,
+    )
+
+
+def _ellipse(center: np.ndarray, cov: np.ndarray) -> Ellipse:
+    vals, vecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    vals = np.clip(vals, 0.0, None)
+    angle = math.degrees(math.atan2(vecs[1, 1], vecs[0, 1]))
+    width, height = 2.0 * ELLIPSE_SIGMAS * np.sqrt(vals[::-1])
+    return Ellipse(
+        tuple(center),
+        width=float(width),
+        height=float(height),
+        angle=angle,
+        fill=False,
+        color="tab:blue",
+        lw=1.2,
+        label=f"{ELLIPSE_SIGMAS:g}-sigma ellipse, last scan",
+    )
+
+
+def _zoom(ax, xy: np.ndarray) -> None:
+    xy = xy[np.all(np.isfinite(xy), axis=1)]
+    if xy.size == 0:
+        return
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    # A square window: with equal aspect, a thin diagonal track would otherwise give a sliver.
+    half = 0.5 * float(np.max(hi - lo)) * 1.15 + 1.0
+    mid = 0.5 * (lo + hi)
+    ax.set_xlim(mid[0] - half, mid[0] + half)
+    ax.set_ylim(mid[1] - half, mid[1] + half)
