@@ -16,7 +16,6 @@ import os
 import platform
 import sys
 
-import numpy as np
 import pandas as pd
 
 import smcmc
@@ -36,7 +35,9 @@ def run(totals: list[int], n_seeds: int, options: dict) -> pd.DataFrame:
     # Compile (or load from the on-disk cache) before timing anything.
     warm = smcmc.simulate(smcmc.ScenarioConfig(n_steps=2), seed=0)
     for method in ("standard", "subsampled"):
-        smcmc.track(warm, method=method, n_iter=20, n_burn=5, **(options if method != "standard" else {}))
+        smcmc.track(
+            warm, method=method, n_iter=20, n_burn=5, **(options if method != "standard" else {})
+        )
     rows = []
     for total in totals:
         cfg = smcmc.ScenarioConfig(lambda_target=total / 5.0, lambda_clutter=4.0 * total / 5.0)
@@ -45,45 +46,56 @@ def run(totals: list[int], n_seeds: int, options: dict) -> pd.DataFrame:
             std = smcmc.track(sc, method="standard", seed=seed)
             sub = smcmc.track(sc, method="subsampled", seed=seed, **options)
             sizes = sub.diagnostics["sample_sizes"]
-            rows.append({
-                "total": total, "seed": seed,
-                "rmse_standard": std.mean_rmse, "rmse_subsampled": sub.mean_rmse,
-                "D": sub.subsample_fraction,
-                "eval_ratio": sub.likelihood_evaluations / std.likelihood_evaluations,
-                "work_ratio": (sub.likelihood_evaluations + sub.diagnostics["gradient_evaluations"])
-                / std.likelihood_evaluations,
-                "time_ratio": sub.seconds / std.seconds,
-                "seconds_standard": std.seconds, "seconds_subsampled": sub.seconds,
-                "ns_per_term_standard": 1e9 * std.seconds / std.likelihood_evaluations,
-                "ns_per_sampled_point": 1e9 * sub.seconds / sizes.sum(),
-                "ns_per_evaluation_subsampled": 1e9 * sub.seconds / sub.likelihood_evaluations,
-                "looks_joint": sub.diagnostics["mean_looks_joint"],
-                "looks_refine": sub.diagnostics["mean_looks_refine"],
-                "exact_refine": sub.diagnostics["exact_fraction_refine"],
-            })
+            rows.append(
+                {
+                    "total": total,
+                    "seed": seed,
+                    "rmse_standard": std.mean_rmse,
+                    "rmse_subsampled": sub.mean_rmse,
+                    "D": sub.subsample_fraction,
+                    "eval_ratio": sub.likelihood_evaluations / std.likelihood_evaluations,
+                    "work_ratio": (
+                        sub.likelihood_evaluations + sub.diagnostics["gradient_evaluations"]
+                    )
+                    / std.likelihood_evaluations,
+                    "time_ratio": sub.seconds / std.seconds,
+                    "seconds_standard": std.seconds,
+                    "seconds_subsampled": sub.seconds,
+                    "ns_per_term_standard": 1e9 * std.seconds / std.likelihood_evaluations,
+                    "ns_per_sampled_point": 1e9 * sub.seconds / sizes.sum(),
+                    "ns_per_evaluation_subsampled": 1e9 * sub.seconds / sub.likelihood_evaluations,
+                    "looks_joint": sub.diagnostics["mean_looks_joint"],
+                    "looks_refine": sub.diagnostics["mean_looks_refine"],
+                    "exact_refine": sub.diagnostics["exact_fraction_refine"],
+                }
+            )
     return pd.DataFrame(rows)
 
 
 def summarise(df: pd.DataFrame) -> pd.DataFrame:
     g = df.groupby("total")
-    out = pd.DataFrame({
-        "D": g["D"].mean(),
-        "eval_ratio": g["eval_ratio"].mean(),
-        "work_ratio": g["work_ratio"].mean(),
-        "time_ratio_median": g["time_ratio"].median(),
-        "rmse_std": g["rmse_standard"].mean(),
-        "rmse_std_se": g["rmse_standard"].sem(),
-        "rmse_sub": g["rmse_subsampled"].mean(),
-        "rmse_sub_se": g["rmse_subsampled"].sem(),
-        "rmse_ratio_paired": g.apply(lambda d: d["rmse_subsampled"].mean() / d["rmse_standard"].mean()),
-        "s_std_median": g["seconds_standard"].median(),
-        "s_sub_median": g["seconds_subsampled"].median(),
-        "ns_term_std": g["ns_per_term_standard"].median(),
-        "ns_point_sub": g["ns_per_sampled_point"].median(),
-        "looks_jd": g["looks_joint"].mean(),
-        "looks_ref": g["looks_refine"].mean(),
-        "exact_ref": g["exact_refine"].mean(),
-    })
+    out = pd.DataFrame(
+        {
+            "D": g["D"].mean(),
+            "eval_ratio": g["eval_ratio"].mean(),
+            "work_ratio": g["work_ratio"].mean(),
+            "time_ratio_median": g["time_ratio"].median(),
+            "rmse_std": g["rmse_standard"].mean(),
+            "rmse_std_se": g["rmse_standard"].sem(),
+            "rmse_sub": g["rmse_subsampled"].mean(),
+            "rmse_sub_se": g["rmse_subsampled"].sem(),
+            "rmse_ratio_paired": g.apply(
+                lambda d: d["rmse_subsampled"].mean() / d["rmse_standard"].mean()
+            ),
+            "s_std_median": g["seconds_standard"].median(),
+            "s_sub_median": g["seconds_subsampled"].median(),
+            "ns_term_std": g["ns_per_term_standard"].median(),
+            "ns_point_sub": g["ns_per_sampled_point"].median(),
+            "looks_jd": g["looks_joint"].mean(),
+            "looks_ref": g["looks_refine"].mean(),
+            "exact_ref": g["exact_refine"].mean(),
+        }
+    )
     return out
 
 

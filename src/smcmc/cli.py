@@ -774,9 +774,45 @@ register_command(
     _add_simulate_arguments,
     _run_simulate,
 )
+def _add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
+    from smcmc.experiments.commands import add_experiment_arguments
+
+    add_experiment_arguments(parser)
+
+
+def _run_experiment(args: argparse.Namespace) -> int:
+    from smcmc.experiments.commands import run_experiment
+
+    return run_experiment(args)
+
+
+def _add_report_arguments(parser: argparse.ArgumentParser) -> None:
+    from smcmc.experiments.commands import add_report_arguments
+
+    add_report_arguments(parser)
+
+
+def _run_report(args: argparse.Namespace) -> int:
+    from smcmc.experiments.commands import run_report
+
+    return run_report(args)
+
+
 register_command(
     "track",
     "Track a simulated scenario or scans from a file, and report accuracy and cost.",
     _add_track_arguments,
     _run_track,
+)
+register_command(
+    "experiment",
+    "Run one of the paper's studies (or a study file) in parallel, resumably, with its report.",
+    _add_experiment_arguments,
+    _run_experiment,
+)
+register_command(
+    "report",
+    "Write the Markdown report and figures of a results folder.",
+    _add_report_arguments,
+    _run_report,
 )

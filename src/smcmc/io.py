@@ -11,6 +11,8 @@ column requires every scan to hold at least one point.
 from __future__ import annotations
 
 import json
+import os
+import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -311,7 +313,9 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> None:
     """Write to a temporary file in the same folder, then rename: no reader sees half a file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
+    # A name unique to this writer, so that concurrent writers of one folder never collide;
+    # the suffix is kept because some writers (np.savez) choose the format by it.
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp{path.suffix}")
     try:
         write(tmp)
         tmp.replace(path)
@@ -320,5 +324,3 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> None:
             tmp.unlink()
 
 
-#: Deprecated private name kept while callers move to :func:`atomic_write`.
-_atomic = atomic_write

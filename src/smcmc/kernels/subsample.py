@@ -159,7 +159,7 @@ def decide(
         gap = mean + proxy_mean - psi
         if abs(gap) >= c or s == m:
             return gap > 0.0, s, w, evaluations
-        b = min(m, int(math.ceil(gamma * s)))
+        b = min(m, int(math.ceil(gamma * s)))  # noqa: RUF046 (keeps numba typing integral)
 
 
 @njit(cache=True)

@@ -1,0 +1,198 @@
+"""``report.md`` of a results folder: figure, results table, parameters, command, versions."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from smcmc.experiments import store
+from smcmc.experiments.plots import plot_study
+from smcmc.experiments.study import QUICK_LABEL
+from smcmc.experiments.summary import summary_table
+from smcmc.io import atomic_write
+
+FIGURES_DIR = "figures"
+REPORT_FILE = "report.md"
+
+
+def write_report(out_dir: str | Path) -> Path:
+    """Write ``out_dir/figures/<study>.png`` and ``out_dir/report.md`` from the finished tasks.
+
+    Works on a partly finished folder too (the report says how many tasks are missing).
+
+    Returns
+    -------
+    Path
+        The report's path.
+
+    Raises
+    ------
+    ValueError
+        If ``out_dir`` is not a results folder.
+    """
+    out = Path(out_dir)
+    meta = store.read_study_json(out)
+    df = store.load_results(out)
+    params = meta["parameters"]
+    methods = [m["label"] for m in params["methods"]]
+    reference = params["reference"]
+    figure = out / FIGURES_DIR / f"{meta['name']}.png"
+    plot_study(df, meta, figure)
+    table = summary_table(df, methods, reference)
+    text = render(meta, df, table, figure.relative_to(out).as_posix())
+    path = out / REPORT_FILE
+    atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+    return path
+
+
+def render(meta: dict[str, Any], df: pd.DataFrame, table: pd.DataFrame, figure: str) -> str:
+    """The Markdown text of the report."""
+    params = meta["parameters"]
+    methods = [m["label"] for m in params["methods"]]
+    reference = params["reference"]
+    others = [m for m in methods if m != reference]
+    settings = params["settings"]
+    expected = meta["runs"] * len(settings) * len(methods)
+    lines = [f"# Study `{meta['name']}`", ""]
+    if meta.get("description"):
+        lines += [meta["description"], ""]
+    if meta.get("quick"):
+        lines += [
+            f"> **{QUICK_LABEL}.** A smoke test of the pipeline; do not quote its numbers.",
+            "",
+        ]
+    lines += [
+        f"Finished tasks: {len(df)} of {expected} ({len(settings)} settings x "
+        f"{meta['runs']} runs x {len(methods)} methods).",
+        "",
+        "Command:",
+        "",
+        "```",
+        str(meta.get("command", "")),
+        "```",
+        "",
+        f"![{meta['name']}]({figure})",
+        "",
+        "## Results",
+        "",
+    ]
+    lines += _results_table(table, settings, methods, reference, others)
+    lines += [
+        "",
+        f"RMSE: mean over runs of each run's position RMSE averaged over the {_steps(settings)} "
+        "scans, ± Monte Carlo standard error over runs (panel (a) shows the paper's per-step "
+        "RMSE over runs). D: the paper's subsample fraction. Evaluations and time: per run, "
+        f"the method's likelihood terms really evaluated (resp. filtering wall time) divided "
+        f"by those of `{reference}` on the same scenario, averaged over runs ± standard error. "
+        "Wall times come from separate tasks that may have run in different worker processes "
+        "of a shared machine (compilation excluded): read them as indicative, and quote speed "
+        "from the benchmarks.",
+        "",
+        "## Parameters",
+        "",
+    ]
+    lines += _parameter_lines(meta)
+    lines += ["", "## Software and machine", "", "| | |", "|---|---|"]
+    for key, val in meta.get("versions", {}).items():
+        lines.append(f"| {key} | {val} |")
+    n_inv = len(meta.get("invocations", []))
+    if n_inv > 1:
+        lines += ["", f"Results were computed over {n_inv} invocations; versions of the last."]
+    return "\n".join(lines) + "\n"
+
+
+def _results_table(table, settings, methods, reference, others) -> list[str]:
+    head = ["setting", "runs"] + [f"RMSE {m}" for m in methods]
+    for m in others:
+        head += [f"D {m}", f"evaluations {m}/{reference}", f"time {m}/{reference}"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for s in settings:
+        rows = table[table["setting_index"] == s["index"]] if not table.empty else table
+        by = {r["method"]: r for _, r in rows.iterrows()}
+        runs = min((int(r["runs"]) for r in by.values()), default=0)
+        cells = [s["label"], str(runs)]
+        cells += [_pm(by[m]["rmse"], by[m]["rmse_se"]) if m in by else "—" for m in methods]
+        for m in others:
+            if m not in by:
+                cells += ["—"] * 3
+                continue
+            r = by[m]
+            cells += [
+                _pm(r["d"], r["d_se"]),
+                _pm(r["eval_ratio"], r["eval_ratio_se"]),
+                _pm(r["time_ratio"], r["time_ratio_se"]),
+            ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def _parameter_lines(meta: dict[str, Any]) -> list[str]:
+    params = meta["parameters"]
+    settings = params["settings"]
+    flat = [_flatten(s) for s in settings]
+    keys = list(flat[0])
+    varying = [k for k in keys if any(f.get(k) != flat[0].get(k) for f in flat)]
+    common = [k for k in keys if k not in varying]
+    lines = [
+        f"Study hash `{meta['hash']}`; root seed {params['seed']}; "
+        f"source {meta.get('source', '?')}; ratios against `{params['reference']}`.",
+        "",
+        "Methods: "
+        + ", ".join(f"`{m['label']}` (track method `{m['method']}`)" for m in params["methods"])
+        + ".",
+        "",
+        "Common to every setting:",
+        "",
+    ]
+    lines += [f"- `{k}` = {_fmt_value(flat[0][k])}" for k in common]
+    if varying:
+        lines += [
+            "",
+            "Per setting:",
+            "",
+            "| setting | " + " | ".join(f"`{k}`" for k in varying) + " |",
+            "|" + "---|" * (len(varying) + 1),
+        ]
+        for s, f in zip(settings, flat, strict=True):
+            lines.append(
+                f"| {s['label']} | " + " | ".join(_fmt_value(f.get(k)) for k in varying) + " |"
+            )
+    return lines
+
+
+def _flatten(setting: dict[str, Any]) -> dict[str, Any]:
+    out = {k: v for k, v in setting["scenario"].items()}
+    out["n_iter"], out["n_burn"] = setting["n_iter"], setting["n_burn"]
+    for method, opts in setting["options"].items():
+        for k, v in opts.items():
+            out[f"{method}.{k}"] = v
+    return out
+
+
+def _steps(settings) -> str:
+    steps = sorted({s["scenario"]["n_steps"] for s in settings})
+    return "/".join(map(str, steps))
+
+
+def _fmt_value(x: Any) -> str:
+    if isinstance(x, float):
+        return f"{x:.6g}"
+    return str(x)
+
+
+def _pm(mean: float, se: float) -> str:
+    if not math.isfinite(mean):
+        return "—"
+    digits = _digits(se if math.isfinite(se) and se > 0 else abs(mean) * 1e-3)
+    text = f"{mean:.{digits}f}"
+    return f"{text} ± {se:.{digits}f}" if math.isfinite(se) else text
+
+
+def _digits(scale: float) -> int:
+    # Two significant digits of the standard error decide the printed precision.
+    if scale <= 0 or not math.isfinite(scale):
+        return 3
+    return max(0, min(8, 1 - math.floor(math.log10(scale))))

@@ -1,0 +1,427 @@
+"""The experiment layer: study files, seeds, backends, resume, refusals, figures and report.
+
+Every study here is tiny (2 settings x 2 runs x 2 methods, T = 3, N = 60) so that the file runs
+in well under a minute on two cores; the one built-in study that runs, runs its quick preset.
+No assertion is on wall time, and none is statistical: backends and resumed runs must agree
+exactly, because every task's randomness comes from its own seed path.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import re
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+from matplotlib.text import Text
+
+from smcmc.experiments import (
+    QUICK_LABEL,
+    builtin_studies,
+    commands,
+    load_results,
+    load_study,
+    parse_study,
+    run_study,
+    write_report,
+)
+from smcmc.experiments.plots import study_figure
+from smcmc.experiments.store import TASKS_DIR, read_study_json
+from smcmc.experiments.tasks import sampler_seed, scenario_seed
+
+TINY = """
+name = "tiny"
+description = "two settings, two runs, two methods"
+runs = 2
+methods = ["standard", "subsampled"]
+
+[base]
+n_steps = 3
+n_iter = 60
+n_burn = 15
+lambda_target = 20.0
+lambda_clutter = 80.0
+delta = 0.1
+
+[[settings]]
+label = "low"
+
+[[settings]]
+label = "high:4"
+lambda_target = 40.0
+lambda_clutter = 160.0
+"""
+
+#: Everything a task computes except its wall time, which no two runs share.
+NUMBERS = [
+    "setting_index",
+    "setting",
+    "run",
+    "method",
+    "mean_rmse",
+    "subsample_fraction",
+    "likelihood_evaluations",
+    "gradient_evaluations",
+    "acceptance_joint",
+    "acceptance_refine",
+]
+ARRAYS = ["est_x", "est_y", "truth_x", "truth_y", "rmse", "n_points"]
+
+
+def assert_same_numbers(a: pd.DataFrame, b: pd.DataFrame) -> None:
+    """Bit-for-bit equality of everything but seconds."""
+    assert len(a) == len(b) > 0
+    pd.testing.assert_frame_equal(
+        a[NUMBERS].reset_index(drop=True), b[NUMBERS].reset_index(drop=True), check_exact=True
+    )
+    for col in ARRAYS:
+        for x, y in zip(a[col], b[col], strict=True):
+            np.testing.assert_array_equal(x, y)
+
+
+def one_line_error(excinfo: pytest.ExceptionInfo) -> str:
+    msg = str(excinfo.value)
+    assert "\n" not in msg and msg
+    return msg
+
+
+def experiment_args(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="smcmc experiment")
+    commands.add_experiment_arguments(parser)
+    return parser.parse_args(list(argv))
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return parse_study(TINY, source="tiny")
+
+
+@pytest.fixture(scope="module")
+def serial_results(tiny, tmp_path_factory):
+    out = tmp_path_factory.mktemp("serial")
+    summary = run_study(tiny, out, backend="serial", progress=False)
+    assert (summary.total, summary.skipped, summary.computed) == (8, 0, 8)
+    return load_results(out)
+
+
+# --- the studies as data -------------------------------------------------------------------
+
+
+def test_builtin_studies_hold_the_papers_parameters():
+    assert set(builtin_studies()) >= {"measurements", "ratio", "covariance"}
+    for name in ("measurements", "ratio", "covariance"):
+        study = load_study(name)
+        assert study.runs == 50 and study.seed == 0
+        assert [m.method for m in study.methods] == ["standard", "subsampled"]
+        for s in study.resolve():
+            sc = s.scenario
+            assert (s.n_iter, s.n_burn) == (500, 125)
+            assert (sc["n_steps"], sc["dt"], sc["sigma_x"], sc["clutter_area"]) == (
+                20,
+                1.0,
+                0.5,
+                4.0e4,
+            )
+            sub = s.options["subsampled"]
+            assert (sub["gamma"], sub["delta"], sub["p"], sub["proposal_cov"]) == (
+                1.2,
+                0.1,
+                2.0,
+                0.01,
+            )
+            assert s.options["standard"] == {"proposal_cov": 0.01}
+    totals = [
+        s.scenario["lambda_target"] + s.scenario["lambda_clutter"]
+        for s in load_study("measurements").resolve()
+    ]
+    assert totals == [250, 500, 1000, 2500, 5000, 10000]
+    for s in load_study("measurements").resolve():
+        assert s.scenario["lambda_clutter"] == pytest.approx(4 * s.scenario["lambda_target"])
+    ratio = load_study("ratio").resolve()
+    assert [s.label for s in ratio] == ["1:1", "2:1", "4:1", "9:1", "24:1"]
+    for s, c in zip(ratio, (1, 2, 4, 9, 24), strict=True):
+        lt, lc = s.scenario["lambda_target"], s.scenario["lambda_clutter"]
+        assert lt + lc == pytest.approx(2500.0) and lc / lt == pytest.approx(c)
+    cov = load_study("covariance").resolve()
+    for s, var in zip(cov, (0.25, 0.5, 1.0, 2.0, 4.0), strict=True):
+        assert s.scenario["meas_cov"] == [[var, 0.0], [0.0, var]]
+        assert s.scenario["lambda_target"] == 500.0 and s.scenario["lambda_clutter"] == 2000.0
+
+
+def test_quick_preset_is_a_different_parameter_set():
+    study = load_study("measurements")
+    quick = study.quick_preset()
+    assert quick.quick and quick.runs == 3 and quick.hash != study.hash
+    s = quick.resolve()[0]
+    assert (s.n_iter, s.n_burn, s.scenario["n_steps"]) == (100, 25, 5)
+    # runs and description are not part of a parameter set; the seed is
+    assert study.replace(runs=7).hash == study.hash
+    assert study.replace(seed=1).hash != study.hash
+
+
+def test_user_study_file_with_method_options(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text(
+        textwrap.dedent(
+            """
+            name = "mine"
+            runs = 1
+            [[methods]]
+            method = "standard"
+            [[methods]]
+            method = "subsampled"
+            label = "sub-df"
+            options = { bound = "data-free" }
+            [base]
+            bound = "taylor"
+            [[settings]]
+            label = "only"
+            delta = 0.2
+            """
+        )
+    )
+    study = load_study(path)
+    opts = study.resolve()[0].options
+    assert opts["sub-df"]["bound"] == "data-free" and opts["sub-df"]["delta"] == 0.2
+    assert opts["standard"] == {}
+    assert study.reference == "standard"
+
+
+# --- seeds ----------------------------------------------------------------------------------
+
+
+def test_methods_share_scenarios_but_not_sampler_streams(serial_results):
+    df = serial_results
+    for _, group in df.groupby(["setting_index", "run"]):
+        assert len(group) == 2
+        first, second = group.iloc[0], group.iloc[1]
+        np.testing.assert_array_equal(first["truth_x"], second["truth_x"])
+        np.testing.assert_array_equal(first["n_points"], second["n_points"])
+    runs = df[(df["setting_index"] == 0) & (df["method"] == "standard")]
+    assert not np.array_equal(runs.iloc[0]["truth_x"], runs.iloc[1]["truth_x"])
+    a = sampler_seed(0, 0, 0, "standard").generate_state(2)
+    b = sampler_seed(0, 0, 0, "subsampled").generate_state(2)
+    c = scenario_seed(0, 0, 0).generate_state(2)
+    assert not np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+# --- backends agree ------------------------------------------------------------------------
+
+
+def test_joblib_matches_serial(tiny, serial_results, tmp_path):
+    run_study(tiny, tmp_path, jobs=2, backend="joblib", progress=False)
+    assert_same_numbers(load_results(tmp_path), serial_results)
+
+
+def test_dask_scheduler_matches_serial(tiny, serial_results, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with (
+        distributed.LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            silence_logs=logging.ERROR,
+        ) as cluster,
+    ):
+        run_study(tiny, tmp_path, scheduler=cluster.scheduler_address, progress=False)
+    assert_same_numbers(load_results(tmp_path), serial_results)
+
+
+def test_dask_local_backend_matches_serial(tiny, serial_results, tmp_path):
+    run_study(tiny, tmp_path, jobs=1, backend="dask-local", progress=False)
+    assert_same_numbers(load_results(tmp_path), serial_results)
+
+
+# --- resume ---------------------------------------------------------------------------------
+
+# Runs the study serially with every task slowed down, so that the parent can kill it part-way.
+_SLOW_RUNNER = """
+import sys, time
+import smcmc.experiments.runner as runner
+real = runner.run_task
+def slow(task):
+    record = real(task)
+    time.sleep(0.3)
+    return record
+runner.run_task = slow
+runner.run_study(sys.argv[1], sys.argv[2], backend="serial", progress=False)
+"""
+
+
+def test_killed_run_resumes_without_recomputing(tmp_path):
+    study_file = tmp_path / "tiny.toml"
+    study_file.write_text(TINY.replace("runs = 2", "runs = 4"))  # 16 tasks
+    out = tmp_path / "interrupted"
+    tasks = out / TASKS_DIR
+    proc = subprocess.Popen([sys.executable, "-c", _SLOW_RUNNER, str(study_file), str(out)])
+    try:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and proc.poll() is None:
+            if tasks.is_dir() and len(list(tasks.glob("s*.parquet"))) >= 3:
+                break
+            time.sleep(0.02)
+        assert proc.poll() is None, "the runner ended before it could be interrupted"
+    finally:
+        proc.kill()
+        proc.wait()
+    before = {p.name: p.stat().st_mtime_ns for p in tasks.glob("s*.parquet")}
+    assert 3 <= len(before) < 16
+
+    summary = run_study(study_file, out, backend="serial", progress=False)
+    assert (summary.skipped, summary.computed) == (len(before), 16 - len(before))
+    after = {p.name: p.stat().st_mtime_ns for p in tasks.glob("s*.parquet")}
+    assert len(after) == 16 and all(after[n] == t for n, t in before.items())
+    assert not [p for p in tasks.iterdir() if p.name.startswith(".")]
+    again = run_study(study_file, out, backend="serial", progress=False)
+    assert again.computed == 0
+
+    run_study(study_file, tmp_path / "straight", backend="serial", progress=False)
+    assert_same_numbers(load_results(out), load_results(tmp_path / "straight"))
+
+
+def test_more_runs_extend_a_folder(tiny, serial_results, tmp_path):
+    first = run_study(tiny, tmp_path, runs=1, backend="serial", progress=False)
+    second = run_study(tiny, tmp_path, runs=2, backend="serial", progress=False)
+    assert (first.computed, second.skipped, second.computed) == (4, 4, 4)
+    assert read_study_json(tmp_path)["runs"] == 2
+    assert_same_numbers(load_results(tmp_path), serial_results)
+
+
+# --- clear one-line errors ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("edit", "needle"),
+    [
+        (lambda t: t.replace("runs = 2", 'runs = 2\ncolour = "red"'), "colour"),
+        (lambda t: t.replace("n_iter = 60", 'n_iter = "60"'), "base.n_iter"),
+        (lambda t: t.replace("n_iter = 60", "n_itre = 60"), "base.n_itre"),
+        (lambda t: t.replace("delta = 0.1", "delta = 1.5"), "delta"),
+        (lambda t: t.replace("n_burn = 15", "n_burn = 60"), "n_burn"),
+        (lambda t: t.replace('label = "low"', 'label = "high:4"'), "duplicate"),
+        (lambda t: t.replace('label = "low"', ""), "settings[0].label"),
+        (lambda t: t.replace("lambda_target = 40.0", "lambda_target = -1.0"), "lambda_target"),
+        (lambda t: t.replace('"subsampled"]', '"subsampled", "gibbs"]'), "methods[2].method"),
+        (lambda t: t.replace("delta = 0.1", "n_particles = 10"), "n_particles"),
+        (lambda t: t.split("[[settings]]")[0] + "settings = []", "settings"),
+        (lambda t: t.replace("[base]", "[base"), "TOML"),
+        (lambda t: t.replace("runs = 2\n", ""), "runs"),
+    ],
+)
+def test_malformed_study_file_names_file_and_key(tmp_path, edit, needle):
+    path = tmp_path / "broken.toml"
+    path.write_text(edit(TINY))
+    with pytest.raises(ValueError) as excinfo:
+        load_study(path)
+    msg = one_line_error(excinfo)
+    assert str(path) in msg and needle in msg
+
+
+def test_unknown_study_name():
+    with pytest.raises(ValueError, match="unknown study 'nonesuch'") as excinfo:
+        load_study("nonesuch")
+    assert "measurements" in one_line_error(excinfo)
+    with pytest.raises(ValueError, match="unknown study"):
+        commands.run_experiment(experiment_args("nonesuch", "--no-progress"))
+    with pytest.raises(ValueError, match="does not exist"):
+        load_study("missing/study.toml")
+
+
+def test_unreachable_scheduler(tiny, tmp_path):
+    out = tmp_path / "never"
+    with pytest.raises(ValueError, match="unreachable") as excinfo:
+        run_study(tiny, out, scheduler="tcp://127.0.0.1:1", connect_timeout=1.0, progress=False)
+    one_line_error(excinfo)
+    args = experiment_args(
+        "measurements", "--quick", "--scheduler", "tcp://127.0.0.1:1", "--out", str(out)
+    )
+    with pytest.raises(ValueError, match=re.escape("tcp://127.0.0.1:1")) as excinfo:
+        commands.run_experiment(args)
+    one_line_error(excinfo)
+    assert not out.exists()
+
+
+def test_folder_of_another_parameter_set_is_refused(tiny, tmp_path):
+    run_study(tiny, tmp_path, runs=1, backend="serial", progress=False)
+    changed = parse_study(TINY.replace("lambda_target = 40.0", "lambda_target = 41.0"))
+    for other, kwargs in (
+        (changed, {}),
+        (tiny, {"quick": True}),
+        (tiny.replace(seed=5), {}),
+    ):
+        with pytest.raises(ValueError, match="pick another output folder") as excinfo:
+            run_study(other, tmp_path, runs=1, backend="serial", progress=False, **kwargs)
+        one_line_error(excinfo)
+    with pytest.raises(ValueError, match="study 'tiny'") as excinfo:
+        commands.run_experiment(experiment_args("ratio", "--quick", "--out", str(tmp_path)))
+    one_line_error(excinfo)
+    assert len(list((tmp_path / TASKS_DIR).iterdir())) == 4  # nothing was added or removed
+
+
+def test_bad_runner_arguments(tiny, tmp_path):
+    for kwargs, needle in (
+        ({"jobs": 0}, "jobs"),
+        ({"backend": "spark"}, "backend"),
+        ({"runs": 0}, "runs"),
+        ({"backend": "serial", "scheduler": "tcp://127.0.0.1:1"}, "scheduler"),
+    ):
+        with pytest.raises(ValueError, match=needle) as excinfo:
+            run_study(tiny, tmp_path / "x", progress=False, **kwargs)
+        one_line_error(excinfo)
+    with pytest.raises(ValueError, match="not a results folder"):
+        write_report(tmp_path / "nothing-here")
+
+
+# --- figures and report ---------------------------------------------------------------------
+
+
+def test_quick_run_writes_labelled_figures_and_report(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert commands.run_experiment(experiment_args("measurements", "--quick", "--no-progress")) == 0
+    out = tmp_path / "results" / "measurements-quick"  # stored apart from full results
+    report = (out / "report.md").read_text()
+    figure = out / "figures" / "measurements.png"
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "figures/measurements.png" in report
+    labels = [s.label for s in load_study("measurements").settings]
+    for label in labels:
+        assert f"| {label} |" in report
+    assert QUICK_LABEL in report
+    assert "smcmc experiment measurements --jobs 1 --out results/measurements-quick" in report
+    for key in ("numpy", "numba", "scipy", "python", "cpu_count"):
+        assert f"| {key} |" in report
+
+    df = load_results(out)
+    assert len(df) == 6 * 3 * 2
+    assert df["subsample_fraction"].between(0.0, 1.0).all()
+    texts = " ".join(t.get_text() for t in study_figure(df, read_study_json(out)).findobj(Text))
+    assert QUICK_LABEL in texts
+    for label in labels:
+        assert label in texts
+
+    figure.unlink()
+    parser = argparse.ArgumentParser()
+    commands.add_report_arguments(parser)
+    assert commands.run_report(parser.parse_args([str(out)])) == 0
+    assert figure.is_file()
+    assert os.path.getsize(out / "report.md") > 0
+
+
+def test_module_entry_point_prints_one_line_error_and_exits_2():
+    proc = subprocess.run(
+        [sys.executable, "-m", "smcmc", "experiment", "nonesuch"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("smcmc: error: unknown study 'nonesuch'")
+    assert proc.stderr.count("\n") == 1
