@@ -270,8 +270,9 @@ def test_rmse_matches_standard_over_ten_seeds():
         sub.append(r_sub.mean_rmse)
         std.append(r_std.mean_rmse)
         d.append(r_sub.subsample_fraction)
-    # The acceptance figure: mean RMSE within 10% of the standard filter's on the same
-    # scenarios (we measured ratios of 0.97-1.03 over these seeds).
+    # The acceptance figure: mean RMSE within 10% of the standard filter's on the same scenarios.
+    # Paired over 10 other seeds, benchmarks/bench_subsampled.py measured a ratio of 1.0006
+    # (standard errors of either mean RMSE about 4% of it), so 10% is > 2 se of slack.
     assert abs(np.mean(sub) / np.mean(std) - 1.0) < 0.10
     assert max(d) < 1.0
 

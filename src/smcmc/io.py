@@ -4,8 +4,9 @@
 Table layout: one row per point; ``scan`` is a 0-based integer scan index. A scan with no rows
 is an empty scan (``M_k = 0``); the number of scans is ``max(scan) + 1`` unless ``n_scans`` is
 given. If a ``time`` column is present it must be constant within each scan and increasing from
-scan to scan; empty scans then need no time only at the end, where none can be known, so a time
-column requires every scan to hold at least one point.
+scan to scan. A table cannot carry the time of a scan without rows, so CSV and Parquet files
+with times need every scan to hold a point; NPZ archives store the scan times (``scan_times``)
+and the scan count (``n_scans``) as arrays of their own and have no such limit.
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ from smcmc.scenario import Scenario, ScenarioConfig
 
 FORMATS = (".csv", ".parquet", ".npz")
 REQUIRED_COLUMNS = ("scan", "x", "y")
+#: Largest scan index accepted from a file: far beyond any real sequence, small enough that a
+#: typo (``1e30``) is an error rather than a request for that many empty scans.
+MAX_SCAN_INDEX = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -50,8 +54,14 @@ def write_scans(
     fmt = _format(path)
     table = _to_columns(scans, times)
     if fmt == ".npz":
-        atomic_write(path, lambda tmp: np.savez_compressed(tmp, **table, n_scans=len(scans)))
+        extra = _npz_extras(len(scans), times)
+        atomic_write(path, lambda tmp: np.savez_compressed(tmp, **table, **extra))
         return
+    if times is not None and any(np.shape(s)[0] == 0 for s in scans):
+        raise ValueError(
+            f"times: scan {next(k for k, s in enumerate(scans) if np.shape(s)[0] == 0)} is empty, "
+            f"and a {fmt} table has no row to carry its time; write an .npz file instead"
+        )
     import pandas as pd
 
     frame = pd.DataFrame(table)
@@ -86,10 +96,31 @@ def read_scans(path: str | Path, n_scans: int | None = None) -> ScanData:
             cols = {str(c).strip().lower(): frame[c].to_numpy() for c in frame.columns}
     except Exception as exc:  # parsers raise many types; all mean "malformed file"
         raise ValueError(f"scans file {str(path)!r} could not be read: {exc}") from None
-    if n_scans is None and "n_scans" in cols:
+    recorded = cols.pop("n_scans", None)
+    if n_scans is None and recorded is not None:
         # NPZ archives record the scan count, so trailing empty scans survive a round trip.
-        n_scans = int(cols.pop("n_scans"))
-    return _from_columns(cols, str(path), n_scans)
+        arr = np.asarray(recorded)
+        val = arr.item() if arr.size == 1 and arr.dtype.kind in "iuf" else None
+        if val is None or not float(val).is_integer() or val < 1:
+            raise ValueError(f"{path}: n_scans must be one positive integer, got {arr!r}")
+        n_scans = int(val)
+    scan_times = cols.pop("scan_times", None)
+    if scan_times is not None:
+        cols.pop("time", None)  # the per-row copy; scan_times also covers empty scans
+    data = _from_columns(cols, str(path), n_scans)
+    if scan_times is not None:
+        t = _numeric({"scan_times": scan_times}, "scan_times", str(path))
+        if t.size != len(data.scans) or np.any(np.diff(t) <= 0):
+            raise ValueError(f"{path}: scan_times must hold one increasing time per scan")
+        data = ScanData(data.scans, t)
+    return data
+
+
+def _npz_extras(n_scans: int, times: np.ndarray | None) -> dict[str, np.ndarray]:
+    extra = {"n_scans": np.array(n_scans)}
+    if times is not None:
+        extra["scan_times"] = np.asarray(times, dtype=float)
+    return extra
 
 
 def _to_columns(scans: Sequence[np.ndarray], times: np.ndarray | None) -> dict[str, np.ndarray]:
@@ -129,6 +160,8 @@ def _from_columns(cols: dict, where: str, n_scans: int | None) -> ScanData:
         raise ValueError(f"{where}: columns scan, x, y must have the same length")
     if np.any(scan < 0) or np.any(scan != np.round(scan)):
         raise ValueError(f"{where}: column 'scan' must hold non-negative integers")
+    if scan.size and scan.max() > MAX_SCAN_INDEX:
+        raise ValueError(f"{where}: column 'scan' holds {scan.max():g}, above {MAX_SCAN_INDEX}")
     idx = scan.astype(np.int64)
     t = int(idx.max()) + 1 if idx.size else 0
     if n_scans is not None:
@@ -265,7 +298,7 @@ def save_scenario(path: str | Path, scenario: Scenario) -> None:
     if scenario.config is not None:
         extra["config"] = np.array(json.dumps(scenario.config.to_dict()))
     table = _to_columns(scenario.scans, scenario.times)
-    extra["n_scans"] = np.array(len(scenario.scans))
+    extra.update(_npz_extras(len(scenario.scans), scenario.times))
     atomic_write(path, lambda tmp: np.savez_compressed(tmp, **table, **extra))
 
 
@@ -322,5 +355,3 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> None:
     finally:
         if tmp.exists():
             tmp.unlink()
-
-

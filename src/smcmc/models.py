@@ -161,7 +161,7 @@ class PoissonClutterLikelihood:
 
         .. math:: Y = \lambda_{max}(\Sigma^{-1}) \sup_{t \ge 0} \max(w, |w((1-w)t - 1)|),
 
-        exact for isotropic :math:`\Sigma` and an upper bound otherwise. The supremum over
+        attained along the leading eigenvector of :math:`\Sigma^{-1}`. The supremum over
         ``t`` is found on a dense grid, refined by a bounded scalar search, and inflated by a
         relative 1e-9 so that rounding never puts a point above it. It depends on the model only,
         not on the data (paper, Section "Implementation Considerations").
