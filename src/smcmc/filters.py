@@ -127,8 +127,8 @@ class TrackResult:
             "acceptance": self.acceptance,
             "n_steps": int(self.n_points.size),
             "mean_points_per_scan": float(self.n_points.mean()) if self.n_points.size else 0.0,
-            "options": _jsonable(self.options),
-            **{k: _jsonable(val) for k, val in self.diagnostics.items() if _is_summary(val)},
+            "options": to_jsonable(self.options),
+            **{k: to_jsonable(val) for k, val in self.diagnostics.items() if _is_summary(val)},
         }
 
 
@@ -138,9 +138,10 @@ def _is_summary(val: Any) -> bool:
     return not isinstance(val, np.ndarray)
 
 
-def _jsonable(val: Any) -> Any:
+def to_jsonable(val: Any) -> Any:
+    """Plain Python values (lists, floats, ints) for dicts of numpy arrays and scalars."""
     if isinstance(val, dict):
-        return {k: _jsonable(x) for k, x in val.items()}
+        return {k: to_jsonable(x) for k, x in val.items()}
     if isinstance(val, np.ndarray):
         return val.tolist()
     if isinstance(val, np.generic):

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from smcmc import seeds
-from smcmc.filters import track
+from smcmc.filters import to_jsonable, track
 from smcmc.scenario import ScenarioConfig, simulate
 
 #: Stream name of a method's sampler: :mod:`smcmc.seeds` names streams 0..5, this one comes
@@ -139,18 +139,9 @@ def run_task(task: Task) -> dict[str, Any]:
         "truth_y": np.asarray(scenario.truth[:, 1], dtype=float),
         "rmse": np.asarray(result.rmse, dtype=float),
         "n_points": np.asarray(result.n_points, dtype=np.int64),
-        "options": json.dumps(_jsonable(result.options), sort_keys=True),
+        "options": json.dumps(to_jsonable(result.options), sort_keys=True),
     }
     for move, rate in sorted(result.acceptance.items()):
         record[f"acceptance_{move}"] = float(rate)
     return record
 
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _jsonable(val) for k, val in x.items()}
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    return x
