@@ -43,12 +43,15 @@ def log_term(dx: float, dy: float, theta: np.ndarray) -> float:
     return theta[3] - 0.5 * q
 
 
-@njit(cache=True, fastmath={"reassoc", "contract", "nsz"})
+@njit(cache=True)
 def loglik_sum(zx: np.ndarray, zy: np.ndarray, px: float, py: float, theta: np.ndarray) -> float:
     """``sum_i l_i(x)`` over all points; the hot loop of the full-data samplers.
 
-    The ``c > 0`` branch is hoisted out of the loop so the loop body is branch-free, and
-    ``reassoc`` lets LLVM keep several partial sums in flight.
+    The ``c > 0`` branch is hoisted out of the loop so the loop body is branch-free. No
+    fastmath: reassociation and contraction let LLVM round differently depending on where the
+    loop is inlined, and a fresh compile then disagrees in the last bits with the cached one,
+    which breaks bit-for-bit reproducibility across processes. The loop is bound by ``exp``
+    and ``log`` anyway, not by the additions.
     """
     p00, p01, p11, log_a, c = theta[0], theta[1], theta[2], theta[3], theta[4]
     s = 0.0
