@@ -15,7 +15,7 @@ $(VENV)/.installed: $(BIN)/activate pyproject.toml
 	touch $@
 
 run: $(VENV)/.installed
-	$(BIN)/smcmc track --method subsampled --compare standard --seed 1 --plot out/track.png
+	$(BIN)/smcmc track --method subsampled --compare standard delayed --seed 1 --plot out/track.png
 
 test: $(VENV)/.installed
 	$(BIN)/ruff check src tests benchmarks
@@ -23,7 +23,7 @@ test: $(VENV)/.installed
 
 bench: $(VENV)/.installed
 	$(BIN)/python -m pip install --quiet -e ".[test,bench]"
-	$(BIN)/smcmc bench
+	$(BIN)/smcmc bench --out benchmarks/results/suite
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache

@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 import smcmc
+from smcmc.benchmark import machine as bench_machine
 from smcmc.kernels.likelihood import loglik_sum
 
 SCENARIO_SEED = 1
@@ -46,22 +47,13 @@ N_PARTICLES = 500
 
 
 def machine() -> dict[str, str]:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.lower().startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import numba
-
+    m = bench_machine()
     return {
-        "cpu_count": str(os.cpu_count()),
-        "cpu_model": cpu,
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "numba": numba.__version__,
+        "cpu_count": str(m["cores"]),
+        "cpu_model": m["cpu"],
+        "python": m["python"],
+        "numpy": m["numpy"],
+        "numba": m["numba"],
         "smcmc": smcmc.__version__,
         "platform": platform.platform(),
     }

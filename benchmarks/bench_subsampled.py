@@ -1,4 +1,7 @@
-"""Subsampled vs standard sequential MCMC, side by side in one process.
+"""The paper's subsampled algorithm vs standard sequential MCMC: where the time goes.
+
+``smcmc bench`` compares every configuration; this script decomposes the cost of the paper's
+variant (``method="subsampled", variant="paper"``) alone.
 
 For each mean total of points per scan (clutter : target = 4 : 1) and each seed, both samplers
 track the *same* simulated scenario; the script prints D, the real evaluation ratio, the
@@ -12,23 +15,16 @@ sampler against nanoseconds per term of the standard one, and looks per decision
 from __future__ import annotations
 
 import argparse
-import os
-import platform
-import sys
 
 import pandas as pd
 
 import smcmc
+from smcmc.benchmark import machine as bench_machine
 
 
 def machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return f"{os.cpu_count()} cores, {cpu}, Python {sys.version.split()[0]}"
+    m = bench_machine()
+    return f"{m['cores']} cores, {m['cpu']}, Python {m['python']}"
 
 
 def run(totals: list[int], n_seeds: int, options: dict) -> pd.DataFrame:
@@ -107,7 +103,7 @@ def main() -> None:
     ap.add_argument("--no-cache", action="store_true")
     ap.add_argument("--csv", help="write the per-seed rows here")
     args = ap.parse_args()
-    options = {"bound": args.bound, "cache": not args.no_cache}
+    options = {"variant": "paper", "bound": args.bound, "cache": not args.no_cache}
     print(f"machine: {machine()}; options: {options}")
     df = run(args.totals, args.seeds, options)
     if args.csv:

@@ -189,11 +189,23 @@ def test_every_registered_method_is_a_choice():
 
 def test_method_options_go_only_to_their_method(capsys):
     extra = ["--n-particles", "40", "--proposal-var", "0.02"]
-    boot = run_json(["track", *SCENARIO, *ITERS, "--method", "bootstrap", *extra], capsys)
+    both = ["--compare", "standard"]
+    boot = run_json(["track", *SCENARIO, *ITERS, "--method", "bootstrap", *both, *extra], capsys)
     assert boot["options"] == {"n_particles": 40}
-    std = run_json(["track", *SCENARIO, *ITERS, "--method", "standard", *extra], capsys)
+    std = boot["compare"][0]
     np.testing.assert_allclose(std["options"]["proposal_cov"], 0.02 * np.eye(4))
     assert "n_particles" not in std["options"]
+
+
+@pytest.mark.parametrize(
+    ("method", "flag"),
+    [("bootstrap", ["--proposal-var", "0.02"]), ("standard", ["--n-particles", "40"]),
+     ("standard", ["--order", "2"]), ("delayed", ["--no-strata"])],
+)
+def test_an_option_no_method_takes_is_an_error(capsys, method, flag):
+    assert run(["track", *SCENARIO, *ITERS, "--method", method, *flag]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"smcmc: error: {flag[0]} does not apply") and err.count("\n") == 1
 
 
 def test_compare_json(capsys):

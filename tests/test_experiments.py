@@ -119,7 +119,8 @@ def test_builtin_studies_hold_the_papers_parameters():
     for name in ("measurements", "ratio", "covariance"):
         study = load_study(name)
         assert study.runs == 50 and study.seed == 0
-        assert [m.method for m in study.methods] == ["standard", "subsampled"]
+        assert [m.method for m in study.methods] == ["standard", "subsampled", "subsampled"]
+        assert [m.label for m in study.methods] == ["standard", "paper", "fast"]
         for s in study.resolve():
             sc = s.scenario
             assert (s.n_iter, s.n_burn) == (500, 125)
@@ -129,13 +130,17 @@ def test_builtin_studies_hold_the_papers_parameters():
                 0.5,
                 4.0e4,
             )
-            sub = s.options["subsampled"]
-            assert (sub["gamma"], sub["delta"], sub["p"], sub["proposal_cov"]) == (
-                1.2,
-                0.1,
-                2.0,
-                0.01,
-            )
+            for label in ("paper", "fast"):
+                sub = s.options[label]
+                assert (sub["gamma"], sub["delta"], sub["p"], sub["proposal_cov"]) == (
+                    1.2,
+                    0.1,
+                    2.0,
+                    0.01,
+                )
+            assert s.options["paper"]["variant"] == "paper"
+            assert s.options["paper"]["bound"] == "taylor"
+            assert "variant" not in s.options["fast"]  # the library's default
             assert s.options["standard"] == {"proposal_cov": 0.01}
     totals = [
         s.scenario["lambda_target"] + s.scenario["lambda_clutter"]
@@ -400,7 +405,7 @@ def test_quick_run_writes_labelled_figures_and_report(tmp_path, monkeypatch):
         assert f"| {key} |" in report
 
     df = load_results(out)
-    assert len(df) == 6 * 3 * 2
+    assert len(df) == 6 * 3 * 3  # settings x runs x methods (standard, paper, fast)
     assert df["subsample_fraction"].between(0.0, 1.0).all()
     texts = " ".join(t.get_text() for t in study_figure(df, read_study_json(out)).findobj(Text))
     assert QUICK_LABEL in texts

@@ -201,7 +201,10 @@ def test_range_bound_covers_the_true_range(scan):
             assert true_range <= bound * (1 + 1e-12)
 
 
-# --- the filter ------------------------------------------------------------------------------
+# --- the filter: the paper's variant (the fast default is tested in test_fast.py) -----------
+
+#: ``method="subsampled"`` options selecting the paper's Algorithms 2 and 3.
+PAPER = {"variant": "paper"}
 
 
 @pytest.fixture(scope="module")
@@ -219,7 +222,10 @@ def defaults():
 )
 def test_audit_disagreement_is_at_most_delta(config, options):
     sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=5, **config), seed=9)
-    r = smcmc.track(sc, method="subsampled", seed=1, n_iter=300, n_burn=75, audit=True, **options)
+    r = smcmc.track(
+        sc, method="subsampled", seed=1, n_iter=300, n_burn=75, audit=True, **PAPER,
+        **options,
+    )
     audit = r.diagnostics["audit"]
     assert audit["decisions"] == 2 * 300 * 5
     # The paper's guarantee: each decision differs from exact MH with probability <= delta.
@@ -231,20 +237,20 @@ def test_audit_disagreement_is_at_most_delta(config, options):
 
 def test_caching_changes_no_decision(defaults):
     short = {"n_iter": 200, "n_burn": 50}
-    a = smcmc.track(defaults, method="subsampled", seed=4, cache=True, **short)
-    b = smcmc.track(defaults, method="subsampled", seed=4, cache=False, **short)
+    a = smcmc.track(defaults, method="subsampled", seed=4, cache=True, **PAPER, **short)
+    b = smcmc.track(defaults, method="subsampled", seed=4, cache=False, **PAPER, **short)
     np.testing.assert_array_equal(a.particles, b.particles)
     np.testing.assert_array_equal(a.diagnostics["sample_sizes"], b.diagnostics["sample_sizes"])
     assert a.likelihood_evaluations < b.likelihood_evaluations
     # Without the cache every sampled point costs two terms.
     assert b.likelihood_evaluations == 2 * int(b.diagnostics["sample_sizes"].sum())
     # The audit reads no randomness and changes nothing either.
-    c = smcmc.track(defaults, method="subsampled", seed=4, audit=True, **short)
+    c = smcmc.track(defaults, method="subsampled", seed=4, audit=True, **PAPER, **short)
     np.testing.assert_array_equal(a.particles, c.particles)
 
 
 def test_accounting(defaults):
-    r = smcmc.track(defaults, method="subsampled", seed=4, n_iter=100, n_burn=20)
+    r = smcmc.track(defaults, method="subsampled", seed=4, n_iter=100, n_burn=20, **PAPER)
     sizes = r.diagnostics["sample_sizes"]
     assert sizes.shape == (defaults.n_steps, 100, 2)
     m = defaults.n_points
@@ -265,7 +271,7 @@ def test_rmse_matches_standard_over_ten_seeds():
     sub, std, d = [], [], []
     for seed in range(10):
         sc = smcmc.simulate(smcmc.ScenarioConfig(), seed=100 + seed)
-        r_sub = smcmc.track(sc, method="subsampled", seed=seed)
+        r_sub = smcmc.track(sc, method="subsampled", seed=seed, **PAPER)
         r_std = smcmc.track(sc, method="standard", seed=seed)
         sub.append(r_sub.mean_rmse)
         std.append(r_std.mean_rmse)
@@ -281,7 +287,7 @@ def test_agrees_with_kalman_without_clutter():
     """As for the standard sampler (tests/test_filters.py): same settings, same tolerances."""
     sc = smcmc.simulate(smcmc.ScenarioConfig(lambda_clutter=0.0, lambda_target=20.0), seed=11)
     kf = smcmc.track(sc, method="kalman")
-    r = smcmc.track(sc, method="subsampled", seed=0, n_iter=2000, n_burn=500)
+    r = smcmc.track(sc, method="subsampled", seed=0, n_iter=2000, n_burn=500, **PAPER)
     kv = kf.covariances[:, range(4), range(4)]
     # ESS of 10 per scan assumed (the standard sampler's measured minimum was 12.7); 80 z-scores
     # at 4.5 sd have a union-bound false-alarm probability below 80 * 6.8e-6 = 5.4e-4.
@@ -307,6 +313,7 @@ def test_tiny_and_empty_scans_run(sizes):
         n_iter=100,
         n_burn=20,
         audit=True,
+        **PAPER,
     )
     assert np.all(np.isfinite(r.estimates))
     s = r.diagnostics["sample_sizes"]
@@ -334,4 +341,4 @@ def test_tiny_and_empty_scans_run(sizes):
 )
 def test_bad_subsampling_options(defaults, name, value):
     with pytest.raises(ValueError, match=name):
-        smcmc.track(defaults, method="subsampled", n_iter=10, n_burn=2, **{name: value})
+        smcmc.track(defaults, method="subsampled", n_iter=10, n_burn=2, **PAPER, **{name: value})

@@ -387,12 +387,29 @@ METHOD_OPTIONS: dict[str, tuple[tuple[str, str], ...]] = {
     "standard": (("proposal_cov", "proposal_var"),),
     "subsampled": (
         ("proposal_cov", "proposal_var"),
+        ("variant", "variant"),
         ("delta", "delta"),
         ("gamma", "gamma"),
         ("p", "p"),
         ("bound", "bound"),
         ("cache", "cache"),
         ("audit", "audit"),
+        ("order", "order"),
+        ("delayed", "delayed"),
+        ("first_batch", "first_batch"),
+        ("newton", "newton"),
+        ("kappa", "kappa"),
+        ("rho", "rho"),
+        ("settle", "settle"),
+        ("strata", "strata"),
+    ),
+    "delayed": (
+        ("proposal_cov", "proposal_var"),
+        ("order", "order"),
+        ("newton", "newton"),
+        ("kappa", "kappa"),
+        ("rho", "rho"),
+        ("settle", "settle"),
     ),
     "bootstrap": (("n_particles", "n_particles"),),
     "kalman": (),
@@ -482,10 +499,19 @@ def _add_track_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"particles of the bootstrap filter; bootstrap only (default: {DEFAULT_N_PARTICLES})",
     )
 
-    from smcmc.filters import SUBSAMPLE_DEFAULTS
+    from smcmc.filters import FAST_DEFAULTS, SUBSAMPLE_DEFAULTS, VARIANTS
     from smcmc.kernels.subsample import BOUND_MODES
 
-    sub = parser.add_argument_group("subsampling (method subsampled; the paper's Algorithm 3)")
+    sub = parser.add_argument_group(
+        "subsampling (method subsampled; --variant paper is the paper's Algorithm 3)"
+    )
+    sub.add_argument(
+        "--variant",
+        choices=VARIANTS,
+        default=None,
+        help="fast: second-order proxies, delayed acceptance, strata (default); paper: the "
+        "paper's algorithm exactly",
+    )
     sub.add_argument(
         "--delta",
         type=float,
@@ -527,6 +553,71 @@ def _add_track_arguments(parser: argparse.ArgumentParser) -> None:
         const=True,
         default=None,
         help="also make every decision on the full data and report how often they differ",
+    )
+
+    fast = parser.add_argument_group(
+        "fast variant (method subsampled) and delayed acceptance (method delayed)"
+    )
+    fast.add_argument(
+        "--order",
+        type=int,
+        default=None,
+        metavar="K",
+        help=f"order of the Taylor proxies, 1 or 2 (default: {FAST_DEFAULTS['order']})",
+    )
+    fast.add_argument(
+        "--no-delayed",
+        dest="delayed",
+        action="store_const",
+        const=False,
+        default=None,
+        help="decide in one subsampled stage, without the surrogate screen",
+    )
+    fast.add_argument(
+        "--first-batch",
+        type=int,
+        default=None,
+        metavar="B",
+        help=f"points in the first batch (default: {FAST_DEFAULTS['first_batch']})",
+    )
+    fast.add_argument(
+        "--newton",
+        type=int,
+        default=None,
+        metavar="K",
+        help="Newton steps from the predicted mean to the first expansion point (default: "
+        f"{FAST_DEFAULTS['newton']})",
+    )
+    fast.add_argument(
+        "--kappa",
+        type=float,
+        default=None,
+        metavar="K",
+        help="re-expand during burn-in after K*M points drawn, 0 never (default: "
+        f"{FAST_DEFAULTS['kappa']:g})",
+    )
+    fast.add_argument(
+        "--rho",
+        type=float,
+        default=None,
+        metavar="R",
+        help="... and only if the chain is R surrogate sds away (default: "
+        f"{FAST_DEFAULTS['rho']:g})",
+    )
+    fast.add_argument(
+        "--settle",
+        action="store_const",
+        const=True,
+        default=None,
+        help="re-expand at the burn-in mean when burn-in ends",
+    )
+    fast.add_argument(
+        "--no-strata",
+        dest="strata",
+        action="store_const",
+        const=False,
+        default=None,
+        help="subsample every point with the global bound (no exactly summed stratum)",
     )
 
     _add_scenario_arguments(parser)
@@ -635,6 +726,20 @@ def _method_options(method: str, args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+#: Namespace attributes set by a ``--no-...`` flag.
+_NEGATED_FLAGS = {"cache": "--no-cache", "delayed": "--no-delayed", "strata": "--no-strata"}
+
+
+def _reject_unused_options(args: argparse.Namespace, method_names: Sequence[str]) -> None:
+    """A method option that none of the methods run takes is a mistake, not a no-op."""
+    used = {attr for m in method_names for _, attr in METHOD_OPTIONS.get(m, ())}
+    every = {attr for rows in METHOD_OPTIONS.values() for _, attr in rows}
+    for attr in sorted(every - used):
+        if getattr(args, attr, None) is not None:
+            flag = _NEGATED_FLAGS.get(attr, "--" + attr.replace("_", "-"))
+            raise ValueError(f"{flag} does not apply to method(s) {', '.join(method_names)}")
+
+
 def _iteration_options(args: argparse.Namespace) -> dict[str, Any]:
     out: dict[str, Any] = {}
     if args.n_iter is not None:
@@ -663,6 +768,7 @@ def _run_track(args: argparse.Namespace) -> int:
     for m in args.compare or ():
         if m not in method_names:
             method_names.append(m)
+    _reject_unused_options(args, method_names)
     plot_path = None
     if args.plot is not None:
         from smcmc import plotting
@@ -774,6 +880,18 @@ register_command(
     _add_simulate_arguments,
     _run_simulate,
 )
+def _add_bench_arguments(parser: argparse.ArgumentParser) -> None:
+    from smcmc.benchmark_command import add_bench_arguments
+
+    add_bench_arguments(parser)
+
+
+def _run_bench(args: argparse.Namespace) -> int:
+    from smcmc.benchmark_command import run_bench
+
+    return run_bench(args)
+
+
 def _add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
     from smcmc.experiments.commands import add_experiment_arguments
 
@@ -815,4 +933,10 @@ register_command(
     "Write the Markdown report and figures of a results folder.",
     _add_report_arguments,
     _run_report,
+)
+register_command(
+    "bench",
+    "Benchmark every sampler configuration side by side; print the table, write CSV + figure.",
+    _add_bench_arguments,
+    _run_bench,
 )

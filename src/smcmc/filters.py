@@ -18,6 +18,7 @@ from smcmc import _validation as v
 from smcmc import seeds
 from smcmc.kalman import kalman_scan
 from smcmc.kernels.pf import bootstrap_scan
+from smcmc.kernels.screened import ScreenConfig, screened_scan
 from smcmc.kernels.smcmc import standard_scan, subsampled_scan
 from smcmc.kernels.subsample import BOUND_MODES
 from smcmc.metrics import position_rmse, subsample_fraction
@@ -151,16 +152,25 @@ def to_jsonable(val: Any) -> Any:
 
 Runner = Callable[[Problem, np.random.SeedSequence, int, int, dict, Callable], dict]
 _METHODS: dict[str, tuple[Runner, Callable[[dict, Problem], dict]]] = {}
+_OPTION_NAMES: dict[str, frozenset[str]] = {}
 
 
-def register(name: str, options: Callable[[dict, Problem], dict]):
-    """Register a method runner under ``name`` with its option validator."""
+def register(name: str, options: Callable[[dict, Problem], dict], takes: Sequence[str] = ()):
+    """Register a method runner under ``name`` with its option validator and option names."""
 
     def deco(fn: Runner) -> Runner:
         _METHODS[name] = (fn, options)
+        _OPTION_NAMES[name] = frozenset(takes)
         return fn
 
     return deco
+
+
+def method_options(name: str) -> frozenset[str]:
+    """The option names ``track(method=name, ...)`` accepts."""
+    if name not in _OPTION_NAMES:
+        raise ValueError(f"method must be one of {', '.join(_METHODS)}; got {name!r}")
+    return _OPTION_NAMES[name]
 
 
 def methods() -> tuple[str, ...]:
@@ -191,10 +201,15 @@ def track(
     scenario : Scenario, optional
         A simulated or loaded problem. Alternatively pass ``scans``, ``model``, ``prior_mean``
         and ``prior_cov`` (and optionally ``truth`` and ``times``) for your own data.
-    method : {"standard", "subsampled", "bootstrap", "kalman"}
-        ``"standard"``: sequential MCMC on the full data (Algorithm 1). ``"bootstrap"``:
-        bootstrap particle filter (option ``n_particles``, default 500). ``"kalman"``: exact
-        Kalman filter on the scan mean, valid only when ``lambda_clutter == 0``.
+    method : {"standard", "subsampled", "delayed", "bootstrap", "kalman"}
+        ``"standard"``: sequential MCMC on the full data (Algorithm 1). ``"subsampled"``:
+        adaptive subsampling; ``variant="fast"`` (default) screens each proposal with a
+        second-order Taylor surrogate (delayed acceptance) and decides the correction by
+        subsampling with an exactly summed stratum, ``variant="paper"`` is the paper's
+        Algorithms 2 and 3 exactly. ``"delayed"``: exact delayed acceptance with the same
+        surrogate, the correction on the full data. ``"bootstrap"``: bootstrap particle filter
+        (option ``n_particles``, default 500). ``"kalman"``: exact Kalman filter on the scan
+        mean, valid only when ``lambda_clutter == 0``.
     seed : int, SeedSequence or Generator
         Same seed, same numbers.
     n_iter, n_burn : int
@@ -204,7 +219,12 @@ def track(
         Called with the number of scans done after each scan.
     **options
         Method options; ``proposal_cov`` (scalar variance or 4x4, default 0.01) for the MCMC
-        methods. Unknown options are an error.
+        methods. Subsampling: ``delta``, ``gamma``, ``p`` (paper, Section "Parameters"),
+        ``cache``, ``audit``; ``bound`` for ``variant="paper"``; for ``variant="fast"``
+        ``order`` (1 or 2), ``delayed``, ``first_batch``, ``newton``, ``kappa``, ``rho``,
+        ``settle``, ``strata`` (:data:`FAST_DEFAULTS`, :class:`~smcmc.kernels.screened.
+        ScreenConfig`); ``"delayed"`` takes ``order``, ``newton``, ``kappa``, ``rho``,
+        ``settle``. Unknown options, and options of the other variant, are an error.
 
     Returns
     -------
@@ -330,7 +350,7 @@ def _sample_moments(kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return kept.mean(axis=0), np.cov(kept, rowvar=False)
 
 
-@register("standard", _mcmc_options)
+@register("standard", _mcmc_options, takes=("proposal_cov",))
 def _run_standard(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
     t = problem.n_steps
     n_keep = n_iter - n_burn
@@ -378,7 +398,7 @@ def _bootstrap_options(opts: dict, problem: Problem) -> dict:
     return {"n_particles": n}
 
 
-@register("bootstrap", _bootstrap_options)
+@register("bootstrap", _bootstrap_options, takes=("n_particles",))
 def _run_bootstrap(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
     t = problem.n_steps
     n = opts["n_particles"]
@@ -438,29 +458,178 @@ def _run_kalman(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, ti
     return {"estimates": est, "covariances": covs, "particles": None, "evaluations": 0}
 
 
-#: Defaults of the subsampling parameters (paper, Section "Parameters").
+#: Defaults of the paper's subsampling parameters (paper, Section "Parameters").
 SUBSAMPLE_DEFAULTS = {"delta": 0.1, "gamma": 1.2, "p": 2.0, "bound": "taylor"}
+#: Defaults of ``variant="fast"``: second-order proxies, delayed acceptance, re-expansion during
+#: burn-in (measured in ``benchmarks/RESULTS.md``).
+FAST_DEFAULTS = {
+    "delta": 0.1, "gamma": 1.2, "p": 2.0, "order": 2, "delayed": True, "first_batch": 1,
+    "newton": 3, "kappa": 16.0, "rho": 2.0, "settle": False, "strata": True,
+}
+#: Defaults of ``method="delayed"`` (exact delayed acceptance on the full data).
+DELAYED_DEFAULTS = {"order": 2, "newton": 3, "kappa": 16.0, "rho": 2.0, "settle": False}
+VARIANTS = ("fast", "paper")
+_PAPER_ONLY = ("bound",)
+_FAST_ONLY = (
+    "order", "delayed", "first_batch", "newton", "kappa", "rho", "settle", "strata",
+)
+
+
+def _flag(opts: dict, name: str, default: bool) -> bool:
+    val = opts.pop(name, default)
+    if not isinstance(val, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {val!r}")
+    return bool(val)
+
+
+def _order(opts: dict, default: int) -> int:
+    order = opts.pop("order", default)
+    if order not in (1, 2) or isinstance(order, bool):
+        raise ValueError(f"order must be 1 or 2 (the Taylor proxies' order), got {order!r}")
+    return int(order)
+
+
+def _expansion_options(opts: dict, defaults: dict) -> dict:
+    newton = v.nonnegative_int("newton", opts.pop("newton", defaults["newton"]))
+    kappa = v.nonnegative_float("kappa", opts.pop("kappa", defaults["kappa"]))
+    rho = v.nonnegative_float("rho", opts.pop("rho", defaults["rho"]))
+    settle = _flag(opts, "settle", defaults["settle"])
+    return {"newton": newton, "kappa": kappa, "rho": rho, "settle": settle}
 
 
 def _subsampled_options(opts: dict, problem: Problem) -> dict:
-    delta = v.open_unit_float("delta", opts.pop("delta", SUBSAMPLE_DEFAULTS["delta"]))
-    gamma = v.greater_than_one("gamma", opts.pop("gamma", SUBSAMPLE_DEFAULTS["gamma"]))
-    p = v.greater_than_one("p", opts.pop("p", SUBSAMPLE_DEFAULTS["p"]))
-    bound = opts.pop("bound", SUBSAMPLE_DEFAULTS["bound"])
-    if bound not in BOUND_MODES:
-        raise ValueError(f"bound must be one of {', '.join(BOUND_MODES)}; got {bound!r}")
-    flags = {}
-    for name, default in (("cache", True), ("audit", False)):
-        val = opts.pop(name, default)
-        if not isinstance(val, (bool, np.bool_)):
-            raise ValueError(f"{name} must be True or False, got {val!r}")
-        flags[name] = bool(val)
-    base = _mcmc_options(opts, problem)
-    return {**base, "delta": delta, "gamma": gamma, "p": p, "bound": bound, **flags}
+    variant = opts.pop("variant", "fast")
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {', '.join(VARIANTS)}; got {variant!r}")
+    wrong = [k for k in (_FAST_ONLY if variant == "paper" else _PAPER_ONLY) if k in opts]
+    if wrong:
+        raise ValueError(f"option(s) {', '.join(wrong)} do not apply to variant={variant!r}")
+    defaults = SUBSAMPLE_DEFAULTS if variant == "paper" else FAST_DEFAULTS
+    out: dict[str, Any] = {"variant": variant}
+    out["delta"] = v.open_unit_float("delta", opts.pop("delta", defaults["delta"]))
+    out["gamma"] = v.greater_than_one("gamma", opts.pop("gamma", defaults["gamma"]))
+    out["p"] = v.greater_than_one("p", opts.pop("p", defaults["p"]))
+    if variant == "paper":
+        bound = opts.pop("bound", SUBSAMPLE_DEFAULTS["bound"])
+        if bound not in BOUND_MODES:
+            raise ValueError(f"bound must be one of {', '.join(BOUND_MODES)}; got {bound!r}")
+        out["bound"] = bound
+    else:
+        out["order"] = _order(opts, FAST_DEFAULTS["order"])
+        out["delayed"] = _flag(opts, "delayed", FAST_DEFAULTS["delayed"])
+        out["first_batch"] = v.positive_int(
+            "first_batch", opts.pop("first_batch", FAST_DEFAULTS["first_batch"])
+        )
+        out.update(_expansion_options(opts, FAST_DEFAULTS))
+        out["strata"] = _flag(opts, "strata", FAST_DEFAULTS["strata"])
+    out["cache"] = _flag(opts, "cache", True)
+    out["audit"] = _flag(opts, "audit", False)
+    return {**_mcmc_options(opts, problem), **out}
 
 
-@register("subsampled", _subsampled_options)
+def _delayed_options(opts: dict, problem: Problem) -> dict:
+    out: dict[str, Any] = {"order": _order(opts, DELAYED_DEFAULTS["order"])}
+    out.update(_expansion_options(opts, DELAYED_DEFAULTS))
+    return {**_mcmc_options(opts, problem), **out}
+
+
+@register(
+    "subsampled", _subsampled_options,
+    takes=("proposal_cov", "variant", "delta", "gamma", "p", "cache", "audit", *_PAPER_ONLY,
+           *_FAST_ONLY),
+)
 def _run_subsampled(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
+    if opts["variant"] == "paper":
+        return _run_paper(problem, base, n_iter, n_burn, opts, tick)
+    cfg = ScreenConfig(
+        order=opts["order"], delayed=opts["delayed"], subsample=True, delta=opts["delta"],
+        gamma=opts["gamma"], p=opts["p"], first_batch=opts["first_batch"],
+        newton=opts["newton"], kappa=opts["kappa"], rho=opts["rho"], settle=opts["settle"],
+        strata=opts["strata"], cache=opts["cache"], audit=opts["audit"],
+    )
+    return _run_screened(problem, base, n_iter, n_burn, opts, cfg, tick)
+
+
+@register(
+    "delayed", _delayed_options,
+    takes=("proposal_cov", "order", "newton", "kappa", "rho", "settle"),
+)
+def _run_delayed(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
+    cfg = ScreenConfig(
+        order=opts["order"], delayed=True, subsample=False, delta=0.5, gamma=2.0, p=2.0,
+        first_batch=1, newton=opts["newton"], kappa=opts["kappa"], rho=opts["rho"],
+        settle=opts["settle"], strata=False, cache=False, audit=False,
+    )
+    return _run_screened(problem, base, n_iter, n_burn, opts, cfg, tick)
+
+
+def _run_screened(
+    problem: Problem, base, n_iter: int, n_burn: int, opts: dict, cfg: ScreenConfig, tick
+) -> dict:
+    t = problem.n_steps
+    n_keep = n_iter - n_burn
+    meas = problem.model.measurement
+    theta = meas.kernel_params
+    bound = meas.third_derivative_bound if cfg.order == 2 else meas.hessian_bound
+    chol_prop = np.linalg.cholesky(opts["proposal_cov"])
+    particles = np.empty((t, n_keep, STATE_DIM))
+    est = np.empty((t, STATE_DIM))
+    covs = np.empty((t, STATE_DIM, STATE_DIM))
+    sizes = np.empty((t, n_iter, 2), dtype=np.int64)
+    looks = np.empty((t, n_iter, 2), dtype=np.int64)
+    accepted = np.zeros(2, dtype=np.int64)
+    passes = np.zeros(2, dtype=np.int64)
+    disagree = np.zeros(2, dtype=np.int64)
+    evaluations = expansion_evaluations = expansions = 0
+    prev = initial_particles(problem, base, n_keep)
+    for k in range(t):
+        a, chol_q, q_prec = problem.motion_matrices(k)
+        kept, acc, sizes[k], looks[k], ps, ev, xev, nx, dis = screened_scan(
+            prev, problem.zx[k], problem.zy[k], a, chol_q, q_prec, chol_prop, n_iter, n_burn,
+            theta, bound, cfg, seeds.generator(base, seeds.SCAN, k),
+        )
+        particles[k] = prev = kept
+        est[k], covs[k] = _sample_moments(kept)
+        accepted += acc
+        passes += ps
+        disagree += dis
+        evaluations += ev
+        expansion_evaluations += xev
+        expansions += nx
+        tick(k + 1)
+    decisions = float(n_iter * t)
+    diagnostics: dict[str, Any] = {
+        "expansion_evaluations": int(expansion_evaluations),
+        "expansions": int(expansions),
+        "screen_pass": {
+            "joint": float(passes[0] / decisions), "refine": float(passes[1] / decisions)
+        },
+    }
+    if cfg.subsample:
+        diagnostics.update(subsample_diagnostics(sizes, looks, problem.n_points, n_burn))
+        diagnostics["sample_sizes"] = sizes
+        diagnostics["looks"] = looks
+    if cfg.audit:
+        diagnostics["audit"] = _audit_summary(disagree, int(passes.sum()))
+    rate = accepted / decisions
+    return {
+        "estimates": est, "covariances": covs, "particles": particles,
+        "evaluations": evaluations + expansion_evaluations,
+        "subsample_fraction": subsample_fraction(sizes, problem.n_points),
+        "acceptance": {"joint": float(rate[0]), "refine": float(rate[1])},
+        "diagnostics": diagnostics,
+    }
+
+
+def _audit_summary(disagree: np.ndarray, decisions: int) -> dict[str, Any]:
+    return {
+        "decisions": decisions,
+        "disagreements": {"joint": int(disagree[0]), "refine": int(disagree[1])},
+        "disagreement_fraction": float(disagree.sum() / max(decisions, 1)),
+    }
+
+
+def _run_paper(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
     t = problem.n_steps
     n_keep = n_iter - n_burn
     meas = problem.model.measurement
@@ -499,11 +668,7 @@ def _run_subsampled(problem: Problem, base, n_iter: int, n_burn: int, opts: dict
     diagnostics["looks"] = looks
     if opts["audit"]:
         decisions = n_iter * int(np.count_nonzero(problem.n_points))
-        diagnostics["audit"] = {
-            "decisions": 2 * decisions,
-            "disagreements": {"joint": int(disagree[0]), "refine": int(disagree[1])},
-            "disagreement_fraction": float(disagree.sum() / max(2 * decisions, 1)),
-        }
+        diagnostics["audit"] = _audit_summary(disagree, 2 * decisions)
     return {
         "estimates": est, "covariances": covs, "particles": particles,
         "evaluations": evaluations,

@@ -169,9 +169,52 @@ class PoissonClutterLikelihood:
         lam_max = float(np.linalg.eigvalsh(self.precision)[-1])
         return lam_max * _sup_over_radius(self, _hessian_profile)
 
+    @cached_property
+    def third_derivative_bound(self) -> float:
+        r"""``T``: an upper bound on :math:`|\nabla^3 \ell_i(x)[u, u, u]| / \|u\|^3` over all
+        points, positions and directions.
+
+        It bounds the remainder of the second-order Taylor proxies (Bardenet, Doucet & Holmes
+        2017, Section 7): :math:`|\ell_i(x) - T_2(x)| \le T \|h\|^3 / 6` with ``h`` the offset
+        from the expansion point, and, by Banach's theorem on symmetric trilinear forms, the
+        remainder's gradient is at most :math:`T \|h\|^2 / 2`.
+
+        Notes
+        -----
+        Write :math:`\ell_i = \phi(s)`, :math:`s = q/2`, :math:`\phi(s) = \log(a e^{-s} + c)`.
+        Then :math:`\phi' = -w`, :math:`\phi'' = w(1-w)` and :math:`\phi''' = -w(1-w)(1-2w)`.
+        In whitened coordinates :math:`y = \Sigma^{-1/2}(x - z)`, with :math:`\tau = y^T v`
+        and :math:`\|v\| = 1`,
+
+        .. math:: D^3 \ell[v, v, v] = \phi''' \tau^3 + 3 \phi'' \tau
+                  = w(1-w)\, \tau\, (3 - (1 - 2w) \tau^2), \qquad |\tau| \le r = \|y\|.
+
+        Over :math:`\tau \in [0, r]` the modulus peaks at :math:`\tau = r`, or at the stationary
+        point :math:`\tau = (1-2w)^{-1/2}` (value :math:`2 (1-2w)^{-1/2}`) when it lies inside.
+        A direction :math:`u` in position space maps to :math:`v = \Sigma^{-1/2} u`, whose
+        length is at most :math:`\lambda_{max}(\Sigma^{-1})^{1/2} \|u\|`, so
+        :math:`T = \lambda_{max}(\Sigma^{-1})^{3/2} \sup_r(\cdot)`. The supremum over ``r`` is
+        found as for :attr:`hessian_bound`. Without clutter ``w = 1`` and ``T = 0``: the terms
+        are quadratic and the second-order proxies are exact.
+        """
+        if self.clutter_density == 0.0:
+            return 0.0
+        lam_max = float(np.linalg.eigvalsh(self.precision)[-1])
+        return lam_max**1.5 * _sup_over_radius(self, _third_profile)
+
 
 def _hessian_profile(t: np.ndarray | float, w: np.ndarray | float) -> np.ndarray | float:
     return np.maximum(w, np.abs(w * ((1.0 - w) * t - 1.0)))
+
+
+def _third_profile(t: np.ndarray | float, w: np.ndarray | float) -> np.ndarray | float:
+    """``sup_{|tau| <= r} |w(1-w) tau (3 - (1-2w) tau^2)|`` at ``r^2 = t``."""
+    r = np.sqrt(t)
+    k = 1.0 - 2.0 * w
+    at_edge = np.abs(r * (3.0 - k * t))
+    # The interior stationary point exists only when k > 0 and r >= k^{-1/2}, i.e. k t >= 1.
+    inside = np.where(k * t >= 1.0, 2.0 / np.sqrt(np.maximum(k, 1e-300)), 0.0)
+    return w * (1.0 - w) * np.maximum(at_edge, inside)
 
 
 def _sup_over_radius(model: PoissonClutterLikelihood, profile) -> float:
@@ -246,3 +289,13 @@ class TrackingModel:
     def hessians(self, points: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Per-point Hessians in the position, ``(M, 2, 2)`` (paper eq. (Hessian))."""
         return lk.hessians(*self._kernel_args(points, state))
+
+    def third_derivatives(self, points: np.ndarray, state: np.ndarray) -> np.ndarray:
+        r"""Per-point third-derivative tensors in the position, ``(M, 2, 2, 2)``.
+
+        With :math:`g = \Sigma^{-1}(Hx - z)` and the notation of
+        :attr:`PoissonClutterLikelihood.third_derivative_bound`:
+        :math:`\partial^3 \ell_i / \partial x_a \partial x_b \partial x_c = \phi''' g_a g_b g_c
+        + \phi'' (P_{ab} g_c + P_{ac} g_b + P_{bc} g_a)`.
+        """
+        return lk.third_derivatives(*self._kernel_args(points, state))

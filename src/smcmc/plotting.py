@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import matplotlib
 import numpy as np
 from matplotlib.backend_bases import FigureCanvasBase
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -196,3 +197,46 @@ def _zoom(ax, xy: np.ndarray) -> None:
     mid = 0.5 * (lo + hi)
     ax.set_xlim(mid[0] - half, mid[0] + half)
     ax.set_ylim(mid[1] - half, mid[1] + half)
+
+
+def plot_bench(path: str | Path, summary, slopes=None, title: str = "", dpi: int = 120) -> Path:
+    """Seconds per scan against points per scan, every configuration, on log-log axes.
+
+    Parameters
+    ----------
+    path : figure file (format from the suffix).
+    summary : :func:`smcmc.benchmark.summarise` table.
+    slopes : optional configuration -> fitted log-log slope, shown in the legend.
+    title : figure title (the machine, typically).
+    """
+    path = check_figure_path(path)
+    fig = Figure(figsize=(8.5, 6.0))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    markers = "os^vD<>ph*X"
+    colours = matplotlib.colormaps["tab20"].colors
+    for i, (name, g) in enumerate(summary.groupby("config", sort=False)):
+        g = g.sort_values("points_per_scan")
+        label = name
+        if slopes is not None and name in slopes:
+            label = f"{name} (slope {slopes[name]:.2f})"
+        # The reference and the default are the two lines a reader looks for first.
+        style = {"ls": "-", "lw": 1.2, "color": colours[(2 * i) % 20 + (i // 10) % 2]}
+        if name == "standard":
+            style = {"ls": ":", "lw": 2.2, "color": "black"}
+        elif name == "fast":
+            style = {"ls": "-", "lw": 2.8, "color": "tab:blue"}
+        ax.plot(
+            g["points_per_scan"], g["seconds_per_scan"], marker=markers[i % len(markers)],
+            ms=5, label=label, **style,
+        )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("mean points per scan M (clutter : target = 4 : 1)")
+    ax.set_ylabel("seconds per scan (median over seeds)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.set_title(title, fontsize="small")
+    ax.legend(loc="upper left", fontsize="x-small", ncol=2)
+    fmt = path.suffix.lower().lstrip(".")
+    atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi, bbox_inches="tight"))
+    return path

@@ -14,7 +14,7 @@ import numpy as np
 SeedLike = int | np.random.SeedSequence | np.random.Generator | None
 
 #: Stream names (first element of a child path).
-INIT, SCAN, TRUTH, MEASUREMENTS, RUN, SETTING = range(6)
+INIT, SCAN, TRUTH, MEASUREMENTS, RUN, SETTING, METHOD = range(7)
 
 
 def root(seed: SeedLike) -> np.random.SeedSequence:

@@ -99,16 +99,19 @@ _OPTION_KINDS = {
     "cache": "bool",
     "audit": "bool",
     "n_particles": "int",
+    "variant": "str",
+    "order": "int",
+    "delayed": "bool",
+    "first_batch": "int",
+    "newton": "int",
+    "kappa": "number",
+    "rho": "number",
+    "settle": "bool",
+    "strata": "bool",
 }
-#: Which options each known method takes. A method registered in :mod:`smcmc.filters` but not
-#: listed here takes only the options given in its own ``options`` table, checked by ``track``.
+#: Which options each method takes, as :mod:`smcmc.filters` registered them.
 METHOD_OPTIONS: Mapping[str, frozenset[str]] = MappingProxyType(
-    {
-        "standard": frozenset({"proposal_cov"}),
-        "subsampled": frozenset({"proposal_cov", "delta", "gamma", "p", "bound", "cache", "audit"}),
-        "bootstrap": frozenset({"n_particles"}),
-        "kalman": frozenset(),
-    }
+    {name: filters.method_options(name) for name in filters.methods()}
 )
 # track's defaults are the paper's N and N_burn: read them rather than repeat them.
 _TRACK_DEFAULTS = {

@@ -32,7 +32,7 @@ from smcmc.scenario import ScenarioConfig, simulate
 
 #: Stream name of a method's sampler: :mod:`smcmc.seeds` names streams 0..5, this one comes
 #: next, so no sampler path can coincide with a path that ``simulate`` or ``track`` uses.
-METHOD = 6
+METHOD = seeds.METHOD
 
 
 def method_key(label: str) -> int:

@@ -124,3 +124,34 @@ def hessians(zx: np.ndarray, zy: np.ndarray, px: float, py: float, theta: np.nda
         out[i, 1, 0] = out[i, 0, 1]
         out[i, 1, 1] = -w * p11 + v * gy * gy
     return out
+
+
+@njit(cache=True)
+def third_derivatives(
+    zx: np.ndarray, zy: np.ndarray, px: float, py: float, theta: np.ndarray
+) -> np.ndarray:
+    """Per-point third derivatives ``d^3 l_i / d(Hx)^3`` as an ``(M, 2, 2, 2)`` array.
+
+    ``l_i = phi(q/2)`` with ``phi' = -w``, ``phi'' = w(1-w)``, ``phi''' = -w(1-w)(1-2w)``, so
+    with ``g = Sigma^{-1}(Hx - z)``: ``T_abc = phi''' g_a g_b g_c + phi'' (P_ab g_c + P_ac g_b
+    + P_bc g_a)``. Used to test the bound of the second-order proxies' remainder.
+    """
+    p = np.empty((2, 2))
+    p[0, 0], p[0, 1], p[1, 0], p[1, 1] = theta[0], theta[1], theta[1], theta[2]
+    out = np.empty((zx.shape[0], 2, 2, 2))
+    g = np.empty(2)
+    for i in range(zx.shape[0]):
+        dx = px - zx[i]
+        dy = py - zy[i]
+        w = target_weight(quad(dx, dy, theta[0], theta[1], theta[2]), theta)
+        d2 = w * (1.0 - w)
+        d3 = -d2 * (1.0 - 2.0 * w)
+        g[0] = p[0, 0] * dx + p[0, 1] * dy
+        g[1] = p[1, 0] * dx + p[1, 1] * dy
+        for a in range(2):
+            for b in range(2):
+                for c in range(2):
+                    out[i, a, b, c] = d3 * g[a] * g[b] * g[c] + d2 * (
+                        p[a, b] * g[c] + p[a, c] * g[b] + p[b, c] * g[a]
+                    )
+    return out

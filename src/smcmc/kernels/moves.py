@@ -66,3 +66,19 @@ def refine_threshold(
 ) -> float:
     """``M_k psi_2 = log u + log p(x | x_{k-1}) - log p(x* | x_{k-1})``, ``pred = A x_{k-1}``."""
     return log_u - half_mahalanobis(x, pred, q_prec) + half_mahalanobis(xstar, pred, q_prec)
+
+
+@njit(inline="always")
+def propose(
+    move: int, prev: np.ndarray, a: np.ndarray, chol_q: np.ndarray, chol_prop: np.ndarray,
+    q_prec: np.ndarray, x: np.ndarray, xprev: np.ndarray, rng, xprev_s: np.ndarray,
+    xs: np.ndarray, pred: np.ndarray, work: np.ndarray,
+) -> float:
+    """Draw move ``move``'s proposal into ``xs`` (0: joint draw, also ``xprev_s``; 1:
+    refinement of ``x``) and return its threshold ``M_k psi``."""
+    if move == 0:
+        joint_draw(prev, a, chol_q, rng, xprev_s, xs, work)
+        return np.log(rng.random())
+    predict(a, xprev, pred)
+    affine_noise(x, chol_prop, rng, xs)
+    return refine_threshold(x, xs, pred, q_prec, np.log(rng.random()))

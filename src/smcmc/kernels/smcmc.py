@@ -6,7 +6,7 @@ import numpy as np
 from numba import njit
 
 from smcmc.kernels.likelihood import loglik_sum
-from smcmc.kernels.moves import affine_noise, joint_draw, predict, refine_threshold
+from smcmc.kernels.moves import affine_noise, joint_draw, predict, propose, refine_threshold
 from smcmc.kernels.subsample import (
     UNIFORM_BLOCK,
     decide,
@@ -150,13 +150,9 @@ def subsampled_scan(
             expansion_gradients(zx, zy, e0, e1, theta, gx, gy, gstat)
             gradient_evaluations += m
         for move in range(2):
-            if move == 0:
-                joint_draw(prev, a, chol_q, rng, xprev_s, xs, work)
-                threshold = np.log(rng.random())
-            else:
-                predict(a, xprev, pred)
-                affine_noise(x, chol_prop, rng, xs)
-                threshold = refine_threshold(x, xs, pred, q_prec, np.log(rng.random()))
+            threshold = propose(
+                move, prev, a, chol_q, chol_prop, q_prec, x, xprev, rng, xprev_s, xs, pred, work
+            )
             if m == 0:
                 # No data: the likelihood ratio is 1 and the decision is the prior's.
                 acc = threshold < 0.0

@@ -47,6 +47,23 @@ def bernstein_radius(var: float, s: int, rng_bound: float, delta_w: float) -> fl
 
 
 @njit(inline="always")
+def merge_batch(
+    rbuf: np.ndarray, s: int, b: int, bsum: float, mean: float, m2: float
+) -> tuple[float, float]:
+    """Merge the batch ``rbuf[s:b]`` (sum ``bsum``) into the running mean and sum of squared
+    deviations of ``rbuf[:s]``: Chan et al.'s pairwise update, one division per look rather
+    than per point, and as stable as Welford's recursion."""
+    nb = b - s
+    bmean = bsum / nb
+    bm2 = 0.0
+    for t in range(s, b):
+        dev = rbuf[t] - bmean
+        bm2 += dev * dev
+    diff = bmean - mean
+    return mean + diff * nb / b, m2 + bm2 + diff * diff * s * nb / b
+
+
+@njit(inline="always")
 def range_bound(
     mode: int, hess_bound: float, span: float, x0: float, x1: float, xs0: float, xs1: float,
     e0: float, e1: float, gspan0: float, gspan1: float,
@@ -141,17 +158,7 @@ def decide(
             r = lp - lc - (gx[i] * d0 + gy[i] * d1)
             rbuf[t] = r
             bsum += r
-        # Merge the batch into the running mean and variance (Chan et al.'s pairwise update):
-        # one division per look, not per point, and as stable as Welford's recursion.
-        nb = b - s
-        bmean = bsum / nb
-        bm2 = 0.0
-        for t in range(s, b):
-            dev = rbuf[t] - bmean
-            bm2 += dev * dev
-        diff = bmean - mean
-        mean += diff * nb / b
-        m2 += bm2 + diff * diff * s * nb / b
+        mean, m2 = merge_batch(rbuf, s, b, bsum, mean, m2)
         s = b
         # Population variance, as in Audibert et al.'s empirical Bernstein bound.
         var = max(m2 / s, 0.0)
@@ -198,3 +205,89 @@ def expansion_gradients(
     out[1] = sy
     out[2] = hi0 - lo0 if zx.shape[0] else 0.0
     out[3] = hi1 - lo1 if zx.shape[0] else 0.0
+
+
+@njit(cache=True)
+def look_schedule(m: int, first: int, gamma: float, delta: float, p: float):
+    """Batch ends ``S_1 < S_2 < ... = M`` and ``log(3 / delta_w)`` for every look ``w``.
+
+    ``S_1 = min(M, first)`` and ``S_{w+1} = min(M, ceil(gamma S_w))`` (Algorithm 3's
+    ``b <- ceil(gamma S)``) do not depend on the data, so both are computed once per scan and a
+    look costs one ``sqrt``, not a ``ceil`` and a ``log`` as well.
+    """
+    ends = np.empty(max(m, 1), dtype=np.int64)
+    logs = np.empty(max(m, 1))
+    s = min(m, first)
+    n = 0
+    while True:
+        ends[n] = s
+        logs[n] = math.log(3.0 / look_delta(n + 1, delta, p))
+        n += 1
+        if s >= m:
+            break
+        s = min(m, max(s + 1, int(math.ceil(gamma * s))))  # noqa: RUF046
+    return ends[:n], logs[:n]
+
+
+@njit(cache=True)
+def decide_packed(
+    pts: np.ndarray, theta: np.ndarray, x0: float, x1: float, xs0: float, xs1: float,
+    coef: np.ndarray, psi: float, proxy_mean: float, rng_bound: float,
+    ends: np.ndarray, logs: np.ndarray, perm: np.ndarray, ubuf: np.ndarray, upos: np.ndarray,
+    rng, use_cache: bool, cache_gen: np.ndarray, gen: int, prop_buf: np.ndarray,
+    rbuf: np.ndarray,
+):
+    """One subsampled decision, as :func:`decide`, on packed points with any-order proxies.
+
+    The residual of point ``i`` is ``r_i = l_i(x*) - l_i(x) - P_i . coef`` (see
+    :mod:`smcmc.kernels.proxy`); the decision is ``mean_i r_i + proxy_mean > psi``. The current
+    state's cached terms live in column ``CACHED`` of ``pts``, valid where
+    ``cache_gen[i] == gen``. ``ends`` and ``logs`` come from :func:`look_schedule`.
+
+    Returns
+    -------
+    accept, s, looks, evaluations : as :func:`decide`.
+    """
+    m = pts.shape[0]
+    s = 0
+    w = 0
+    mean = 0.0
+    m2 = 0.0
+    evaluations = 0
+    c0, c1, c2, c3, c4 = coef[0], coef[1], coef[2], coef[3], coef[4]
+    while True:
+        b = ends[w]
+        bsum = 0.0
+        for t in range(s, b):
+            if upos[0] == ubuf.shape[0]:
+                ubuf[:] = rng.random(ubuf.shape[0])
+                upos[0] = 0
+            j = t + int(ubuf[upos[0]] * (m - t))
+            upos[0] += 1
+            i = perm[j]
+            perm[j] = perm[t]
+            perm[t] = i
+            row = pts[i]
+            lp = log_term(row[0] - xs0, row[1] - xs1, theta)
+            evaluations += 1
+            if use_cache and cache_gen[i] == gen:
+                lc = row[7]
+            else:
+                lc = log_term(row[0] - x0, row[1] - x1, theta)
+                evaluations += 1
+                if use_cache:
+                    row[7] = lc
+                    cache_gen[i] = gen
+            prop_buf[t] = lp
+            r = lp - lc - (row[2] * c0 + row[3] * c1 + row[4] * c2 + row[5] * c3 + row[6] * c4)
+            rbuf[t] = r
+            bsum += r
+        mean, m2 = merge_batch(rbuf, s, b, bsum, mean, m2)
+        s = b
+        var = max(m2 / s, 0.0)
+        lg = logs[w]
+        w += 1
+        c = math.sqrt(2.0 * var * lg / s) + 3.0 * rng_bound * lg / s
+        gap = mean + proxy_mean - psi
+        if abs(gap) >= c or s == m:
+            return gap > 0.0, s, w, evaluations

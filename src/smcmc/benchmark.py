@@ -1,0 +1,371 @@
+"""The benchmark suite behind ``smcmc bench``: every sampler configuration side by side.
+
+For each mean total of points per scan (clutter : target = 4 : 1, the paper's default ratio)
+and each seed, every configuration tracks the *same* simulated scenario with the *same* sampler
+seed, one after the other in one process, so the ratios are paired. Each finished
+(configuration, total, seed) row is written to ``raw.csv`` at once, atomically, and a rerun with
+the same folder skips the rows already there.
+
+Timing is wall time of :func:`smcmc.track` (compiled kernels loaded before anything is timed).
+The audit of the subsampled decisions needs a full-data pass per decision, so it runs in a
+second, untimed call on the first ``audit_seeds`` seeds.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from numba import njit
+
+from smcmc import _validation as v
+from smcmc import seeds
+from smcmc.filters import to_jsonable, track
+from smcmc.io import atomic_write
+from smcmc.kernels.likelihood import loglik_sum
+from smcmc.scenario import ScenarioConfig, simulate
+
+#: Mean points per scan of the suite (issue targets: 500 ... 50,000).
+DEFAULT_TOTALS = (500, 2500, 10000, 50000)
+#: Seeds per total: the accuracy criterion pairs RMSEs over at least 20 scenarios.
+DEFAULT_SEEDS = 20
+#: A configuration counts only if its mean RMSE is within this fraction of the standard's.
+RMSE_TOLERANCE = 0.05
+REFERENCE = "standard"
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """One configuration of the suite: a method, its options and what it isolates."""
+
+    name: str
+    method: str
+    options: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+    doc: str = ""
+    max_seeds: int | None = None  # the slow peers run on fewer seeds
+    audit: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "options", MappingProxyType(dict(self.options)))
+
+
+def _cfg(name, method, doc, max_seeds=None, audit=False, **options) -> BenchConfig:
+    return BenchConfig(name, method, options, doc, max_seeds, audit)
+
+
+#: The paper's expansion schedule (predicted mean, then once after burn-in) without delayed
+#: acceptance or strata: the fast variant's pieces switched off one by one from here.
+_ABLATE = {"delayed": False, "newton": 0, "kappa": 0.0, "settle": True, "strata": False}
+
+#: The suite, in the order of the table. The "means" rows add one piece at a time.
+CONFIGS: tuple[BenchConfig, ...] = (
+    _cfg("standard", "standard", "full-data sequential MCMC (Algorithm 1), current terms cached"),
+    _cfg("bootstrap", "bootstrap", "our bootstrap particle filter, 500 particles",
+         n_particles=500),
+    _cfg("particles-bootstrap", "particles", "bootstrap PF of the `particles` library, 500 "
+         "particles", max_seeds=5, n_particles=500),
+    _cfg("paper", "subsampled", "the paper's Algorithms 2 and 3 (variant='paper')", audit=True,
+         variant="paper"),
+    _cfg("paper-nocache", "subsampled", "paper, without the current-state cache",
+         max_seeds=5, variant="paper", cache=False),
+    _cfg("order2", "subsampled", "paper's schedule, second-order proxies and their T bound",
+         audit=True, order=2, **_ABLATE),
+    _cfg("order2+newton", "subsampled", "+ first expansion at the Newton mode, kept all scan",
+         audit=True, **{**_ABLATE, "newton": 3, "kappa": 16.0, "settle": False}),
+    _cfg("order2+newton+strata", "subsampled", "+ exactly summed stratum", audit=True,
+         **{**_ABLATE, "newton": 3, "kappa": 16.0, "settle": False, "strata": True}),
+    _cfg("delayed-exact", "delayed", "exact delayed acceptance, the correction on all points"),
+    _cfg("fast-nostrata", "subsampled", "delayed acceptance + Newton expansion, global bound",
+         audit=True, strata=False),
+    _cfg("fast", "subsampled", "default: order2+newton+strata with delayed acceptance",
+         audit=True),
+    _cfg("fast-nocache", "subsampled", "default without the cache", cache=False),
+    _cfg("fast-first8", "subsampled", "default with a first batch of 8", first_batch=8),
+    _cfg("fast-gamma2", "subsampled", "default with gamma = 2", gamma=2.0),
+)
+
+
+def config_names() -> tuple[str, ...]:
+    return tuple(c.name for c in CONFIGS)
+
+
+def machine() -> dict[str, Any]:
+    """Cores, CPU model and versions: printed with every table and stored with the CSV."""
+    import numba
+
+    cpu = platform.processor() or "unknown"
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {
+        "cores": os.cpu_count(),
+        "cpu": cpu,
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+    }
+
+
+def compiled_floor_ns(repeats: int = 400) -> float:
+    """Nanoseconds per term of the bare compiled loop ``sum_i l_i`` (the standard's floor).
+
+    Timed on a scan of the paper's default scene (best of 5 rounds), at positions spread like
+    the samplers' proposals, so that the share of points whose ``exp`` underflows is theirs.
+    """
+    sc = simulate(ScenarioConfig(n_steps=1), seed=0)
+    z = sc.scans[0]
+    zx, zy = np.ascontiguousarray(z[:, 0]), np.ascontiguousarray(z[:, 1])
+    theta = sc.model.measurement.kernel_params
+    x0, y0 = sc.truth[0, 0], sc.truth[0, 1]
+    _repeat_sums(zx, zy, x0, y0, theta, 1)
+    best = np.inf
+    for _ in range(5):
+        start = time.perf_counter()
+        _repeat_sums(zx, zy, x0, y0, theta, repeats)
+        best = min(best, (time.perf_counter() - start) / (repeats * len(zx)))
+    return best * 1e9
+
+
+@njit(cache=True)
+def _repeat_sums(zx, zy, x0, y0, theta, repeats):
+    """``repeats`` full sums in one compiled loop (no dispatch cost), at positions spread over
+    about one measurement sd around ``(x0, y0)`` like the samplers' proposals."""
+    acc = 0.0
+    for r in range(repeats):
+        acc += loglik_sum(zx, zy, x0 + 0.7 * np.sin(r), y0 + 0.7 * np.cos(0.7 * r), theta)
+    return acc
+
+
+def scenario_for(total: float, seed: int, index: int, n_steps: int = 20):
+    """The scenario of row ``index`` at ``total`` points a scan (4:1), on its own stream."""
+    cfg = ScenarioConfig(
+        n_steps=n_steps, lambda_target=total / 5.0, lambda_clutter=4.0 * total / 5.0
+    )
+    ss = seeds.child(seeds.root(seed), seeds.SETTING, int(total), seeds.RUN, index)
+    return simulate(cfg, seed=ss)
+
+
+def _sampler_seed(seed: int, total: float, index: int) -> np.random.SeedSequence:
+    return seeds.child(seeds.root(seed), seeds.SETTING, int(total), seeds.RUN, index, seeds.METHOD)
+
+
+def _run_one(cfg: BenchConfig, scenario, sampler_seed) -> dict[str, Any]:
+    n_scans = scenario.n_steps
+    points = float(np.mean(scenario.n_points))
+    if cfg.method == "particles":
+        from smcmc.peers import particles_bootstrap
+
+        res = particles_bootstrap(scenario, seed=sampler_seed, **cfg.options)
+        n_p = cfg.options.get("n_particles", 500)
+        return {
+            "seconds": res.seconds, "mean_rmse": res.mean_rmse,
+            "evaluations_per_scan": n_p * points, "D": 1.0, "points_per_scan": points,
+            "seconds_per_scan": res.seconds / n_scans,
+        }
+    res = track(scenario, method=cfg.method, seed=sampler_seed, **cfg.options)
+    return {
+        "seconds": res.seconds, "mean_rmse": res.mean_rmse,
+        "evaluations_per_scan": res.likelihood_evaluations / n_scans,
+        "D": res.subsample_fraction, "points_per_scan": points,
+        "seconds_per_scan": res.seconds / n_scans,
+    }
+
+
+def _audit(cfg: BenchConfig, scenario, sampler_seed) -> float:
+    res = track(scenario, method=cfg.method, seed=sampler_seed, audit=True, **cfg.options)
+    return float(res.diagnostics["audit"]["disagreement_fraction"])
+
+
+def warm_up(configs: Iterable[BenchConfig]) -> None:
+    """Load (or compile) every kernel the configurations use, outside any timing."""
+    sc = simulate(ScenarioConfig(n_steps=2, lambda_target=50, lambda_clutter=200), seed=0)
+    for cfg in configs:
+        if cfg.method == "particles":
+            continue
+        track(sc, method=cfg.method, n_iter=20, n_burn=5, **cfg.options)
+        if cfg.audit:
+            track(sc, method=cfg.method, n_iter=20, n_burn=5, audit=True, **cfg.options)
+
+
+def run_suite(
+    out_dir: str | os.PathLike,
+    totals: Sequence[float] = DEFAULT_TOTALS,
+    n_seeds: int = DEFAULT_SEEDS,
+    configs: Sequence[BenchConfig] = CONFIGS,
+    seed: int = 0,
+    audit_seeds: int = 2,
+    n_steps: int = 20,
+    progress: Callable[[str], None] | None = None,
+) -> pd.DataFrame:
+    """Run (or resume) the suite into ``out_dir/raw.csv`` and return the raw rows.
+
+    Parameters
+    ----------
+    out_dir : folder of ``raw.csv``; rows already there (same configuration, total and seed
+        index) are kept, not recomputed.
+    totals : mean points per scan.
+    n_seeds : scenarios per total (each configuration's ``max_seeds`` caps its own).
+    configs : configurations; :data:`REFERENCE` must be among them for the ratios.
+    seed : root of every scenario and sampler seed.
+    audit_seeds : seeds on which the audited configurations are rerun with ``audit=True``.
+    n_steps : scans per scenario (the paper's 20).
+    """
+    n_seeds = v.positive_int("seeds", n_seeds)
+    n_steps = v.positive_int("n_steps", n_steps)
+    audit_seeds = v.nonnegative_int("audit_seeds", audit_seeds)
+    totals = [v.positive_float("totals", t) for t in totals]
+    if not totals:
+        raise ValueError("totals must not be empty")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    _check_params(out, seed, n_steps, configs)
+    path = out / "raw.csv"
+    rows = pd.read_csv(path).to_dict("records") if path.exists() else []
+    done = {(r["config"], float(r["total"]), int(r["seed"])) for r in rows}
+    say = progress or (lambda s: None)
+    warm_up(configs)
+    info = machine()
+    for total in totals:
+        for index in range(n_seeds):
+            scenario = None
+            for cfg in configs:
+                if cfg.max_seeds is not None and index >= cfg.max_seeds:
+                    continue
+                if (cfg.name, float(total), index) in done:
+                    continue
+                if scenario is None:
+                    scenario = scenario_for(total, seed, index, n_steps)
+                sampler_seed = _sampler_seed(seed, total, index)
+                row = {"config": cfg.name, "method": cfg.method, "total": float(total),
+                       "seed": index}
+                row.update(_run_one(cfg, scenario, sampler_seed))
+                row["audit"] = (
+                    _audit(cfg, scenario, sampler_seed)
+                    if cfg.audit and index < audit_seeds else np.nan
+                )
+                row.update({f"machine_{k}": val for k, val in info.items()})
+                rows.append(row)
+                _write_csv(pd.DataFrame(rows), path)
+                say(f"{cfg.name} total={total:g} seed={index}: {row['seconds']:.3f} s, "
+                    f"RMSE {row['mean_rmse']:.4f}")
+    return pd.DataFrame(rows)
+
+
+def _definition(cfg: BenchConfig) -> dict[str, Any]:
+    return {"method": cfg.method, "options": to_jsonable(dict(cfg.options))}
+
+
+def _check_params(out: Path, seed: int, n_steps: int, configs: Sequence[BenchConfig]) -> None:
+    """Refuse a folder whose rows were computed with other settings; record ours."""
+    path = out / "params.json"
+    mine = {"seed": seed, "n_steps": n_steps, "configs": {c.name: _definition(c) for c in configs}}
+    if path.exists():
+        old = json.loads(path.read_text())
+        for key in ("seed", "n_steps"):
+            if old.get(key) != mine[key]:
+                raise ValueError(
+                    f"{out} holds a suite run with {key}={old.get(key)!r}, not {mine[key]!r}: "
+                    "use another folder"
+                )
+        for name, d in mine["configs"].items():
+            if name in old.get("configs", {}) and old["configs"][name] != d:
+                raise ValueError(
+                    f"{out} holds configuration {name!r} with other options: use another folder"
+                )
+        mine["configs"] = {**old.get("configs", {}), **mine["configs"]}
+    atomic_write(path, lambda tmp: tmp.write_text(json.dumps(mine, indent=1, sort_keys=True)))
+
+
+def _write_csv(df: pd.DataFrame, path: Path) -> None:
+    atomic_write(path, lambda tmp: df.to_csv(tmp, index=False))
+
+
+def summarise(raw: pd.DataFrame, tolerance: float = RMSE_TOLERANCE) -> pd.DataFrame:
+    """One row per (configuration, total): medians, paired ratios and the accuracy check.
+
+    ``ratio`` is the median over seeds of the per-seed time ratio to :data:`REFERENCE`;
+    ``rmse_rel`` is the paired mean RMSE ratio minus 1, with its standard error
+    ``rmse_rel_se`` from the per-seed differences; ``accurate`` says whether
+    ``|rmse_rel| <= tolerance``.
+    """
+    ref = raw[raw["config"] == REFERENCE].set_index(["total", "seed"])
+    order = {name: i for i, name in enumerate(dict.fromkeys(raw["config"]))}
+    out = []
+    for (name, total), g in raw.groupby(["config", "total"], sort=False):
+        g = g.set_index("seed")
+        r = ref.loc[total] if total in ref.index.get_level_values(0) else None
+        row: dict[str, Any] = {
+            "config": name, "method": g["method"].iloc[0], "total": total,
+            "points_per_scan": g["points_per_scan"].mean(), "seeds": len(g),
+            "seconds_per_scan": g["seconds_per_scan"].median(),
+            "evaluations_per_scan": g["evaluations_per_scan"].median(),
+            "D": g["D"].mean(), "rmse": g["mean_rmse"].mean(),
+            "rmse_se": g["mean_rmse"].std(ddof=1) / np.sqrt(len(g)) if len(g) > 1 else np.nan,
+            "audit": g["audit"].max() if g["audit"].notna().any() else np.nan,
+        }
+        if r is not None:
+            common = g.index.intersection(r.index)
+            ratio = g.loc[common, "seconds"] / r.loc[common, "seconds"]
+            diff = g.loc[common, "mean_rmse"] - r.loc[common, "mean_rmse"]
+            base = r.loc[common, "mean_rmse"].mean()
+            row["ratio"] = float(ratio.median())
+            row["rmse_rel"] = float(diff.mean() / base)
+            row["rmse_rel_se"] = (
+                float(diff.std(ddof=1) / np.sqrt(len(common)) / base) if len(common) > 1
+                else np.nan
+            )
+            row["accurate"] = bool(abs(row["rmse_rel"]) <= tolerance)
+        out.append(row)
+    df = pd.DataFrame(out)
+    df["_o"] = df["config"].map(order)
+    return df.sort_values(["total", "_o"]).drop(columns="_o").reset_index(drop=True)
+
+
+def slopes(summary: pd.DataFrame) -> pd.Series:
+    """Least-squares slope of log(seconds per scan) on log(points per scan), per config."""
+    out = {}
+    for name, g in summary.groupby("config", sort=False):
+        if len(g) >= 2:
+            x, y = np.log(g["points_per_scan"]), np.log(g["seconds_per_scan"])
+            out[name] = float(np.polyfit(x, y, 1)[0])
+    return pd.Series(out, name="slope")
+
+
+def format_table(summary: pd.DataFrame, info: dict[str, Any] | None = None) -> str:
+    """The printed table: one line per (total, configuration)."""
+    head = (
+        f"{'total':>6} {'config':<20} {'s/scan':>9} {'evals/scan':>11} {'D':>7} "
+        f"{'RMSE':>16} {'vs std':>15} {'audit':>7} {'ratio':>7}"
+    )
+    lines = []
+    if info:
+        lines.append(
+            f"machine: {info['cores']} cores, {info['cpu']}, Python {info['python']}, "
+            f"numpy {info['numpy']}, numba {info['numba']}"
+        )
+    lines += [head, "-" * len(head)]
+    for _, r in summary.iterrows():
+        rel = (
+            f"{100 * r['rmse_rel']:+.1f}±{100 * r['rmse_rel_se']:.1f}%"
+            if "rmse_rel" in r and pd.notna(r.get("rmse_rel")) else "-"
+        )
+        audit = f"{r['audit']:.4f}" if pd.notna(r["audit"]) else "-"
+        ratio = f"{r['ratio']:.3f}" if pd.notna(r.get("ratio", np.nan)) else "-"
+        lines.append(
+            f"{int(r['total']):>6} {r['config']:<20} {r['seconds_per_scan']:>9.5f} "
+            f"{r['evaluations_per_scan']:>11.4g} {r['D']:>7.4f} "
+            f"{r['rmse']:>8.4f}±{r['rmse_se']:.4f} {rel:>15} {audit:>7} {ratio:>7}"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,429 @@
+"""One scan of sequential MCMC with Taylor-proxy surrogates: delayed acceptance and subsampling.
+
+Each move of Algorithm 1 (joint draw or refinement) is decided in up to two stages
+(Christen & Fox 2005):
+
+1. *screen* (``delayed``): accept with probability ``min(1, exp(prior terms + P))``, where
+   ``P = sum_i p_i`` is the O(1) proxy surrogate of the log-likelihood ratio
+   (:mod:`smcmc.kernels.proxy`);
+2. *correct*: accept with probability ``min(1, exp(sum_i r_i))``, ``r_i = l_i(x*) - l_i(x) -
+   p_i``, either on the full data (exact delayed acceptance) or by adaptive subsampling with the
+   empirical Bernstein rule (Quiroz, Tran, Villani & Kohn 2018 combine the two), where second-
+   order proxies make the ``r_i`` cubically small near the expansion point.
+
+The product of the two stages is the MH acceptance of a kernel that is reversible with respect
+to the exact posterior for any fixed surrogate. Without ``delayed`` the single stage is the
+paper's Algorithm 3 with the chosen proxy order.
+
+The expansion point ``e`` starts near the mode: damped Newton steps from the predicted mean
+(:func:`_first_expansion`; ``newton = 0`` keeps the predicted mean, as the paper does), and the
+chain starts there. During burn-in ``e`` moves to the chain's state when the second stages have
+drawn ``kappa M`` points since the last expansion and the chain is more than ``rho`` surrogate
+standard deviations away: a safety net for a poor surrogate. With ``settle`` it moves once more,
+to the mean position of burn-in's second half, when burn-in ends. After burn-in it never moves,
+so the kept samples come from one fixed kernel.
+
+Strata (``strata``): once the second stages have drawn ``M`` points under the global bound
+``T``, the points whose own bound over a ball around ``e`` is large are moved to the front and
+summed exactly in every later second stage inside the ball; the rest is subsampled with their
+largest bound instead of ``T`` (:func:`~smcmc.kernels.proxy.split_exact`). Moves that leave the
+ball use the global bound on all points. A split, whenever it happens, changes how a decision is
+computed, never the decision it approximates within ``delta``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from smcmc.kernels.likelihood import log_term, loglik_sum
+from smcmc.kernels.moves import joint_draw, predict, propose
+from smcmc.kernels.proxy import (
+    CACHED,
+    expand,
+    move_coefficients,
+    pack_points,
+    point_bounds,
+    proxy_sum,
+    residual_range,
+    split_exact,
+)
+from smcmc.kernels.subsample import UNIFORM_BLOCK, decide_packed, look_schedule
+
+
+class ScreenConfig(NamedTuple):
+    """Settings of :func:`screened_scan` (validated by :mod:`smcmc.filters`)."""
+
+    order: int  # proxy order, 1 or 2
+    delayed: bool  # screen with the surrogate first
+    subsample: bool  # correct by subsampling (else on the full data; needs ``delayed``)
+    delta: float
+    gamma: float
+    p: float
+    first_batch: int
+    newton: int  # Newton steps towards the mode for the first expansion point (0: none)
+    kappa: float  # expansion budget: points read per expansion during burn-in (0: never)
+    rho: float  # minimum distance, in surrogate standard deviations, to re-expand
+    settle: bool  # re-expand at the mean of burn-in's second half when burn-in ends
+    strata: bool  # sum the points with large remainder bounds exactly, subsample the rest
+    cache: bool
+    audit: bool
+
+
+@njit(inline="always")
+def _far(x0: float, x1: float, e0: float, e1: float, sums: np.ndarray, rho: float) -> bool:
+    """Is ``x`` more than ``rho`` surrogate sds from ``e``? Always when the surrogate's
+    curvature ``-sum H_i`` is not positive definite, since it then has no scale."""
+    a, b, c = -sums[2], -sums[3], -sums[4]
+    if a <= 0.0 or a * c - b * b <= 0.0:
+        return True
+    h0, h1 = x0 - e0, x1 - e1
+    return a * h0 * h0 + 2.0 * b * h0 * h1 + c * h1 * h1 > rho * rho
+
+
+@njit(cache=True)
+def _first_expansion(
+    pts: np.ndarray, prev: np.ndarray, a: np.ndarray, chol_q: np.ndarray, theta: np.ndarray,
+    newton: int, sums: np.ndarray, out: np.ndarray,
+) -> int:
+    """Expand near the mode of ``log p(z | x) + log N(Hx; predicted mean, predicted cov)``.
+
+    The predictive is the Gaussian with the moments of ``A x_{k-1} + v`` over the stored
+    particles. From its mean, each damped Newton step uses the sums of an expansion, which are
+    exactly the gradient and Hessian of the log-likelihood there, so the proxies stay exact
+    Taylor expansions at the final point. Stops when a step is below 0.1 surrogate standard
+    deviations, or after ``newton`` steps. Writes the point to ``out``; returns the number of
+    expansions made.
+    """
+    n = prev.shape[0]
+    mean = np.zeros(4)
+    for j in range(n):
+        mean += prev[j]
+    mean /= n
+    pm = np.empty(4)
+    predict(a, mean, pm)
+    # Predicted position covariance: (A C A^T + Q)[:2, :2].
+    cov = np.zeros((2, 2))
+    d = np.empty(4)
+    ad = np.empty(4)
+    for j in range(n):
+        for r in range(4):
+            d[r] = prev[j, r] - mean[r]
+        predict(a, d, ad)
+        for r in range(2):
+            for c in range(2):
+                cov[r, c] += ad[r] * ad[c]
+    for r in range(2):
+        for c in range(2):
+            q = 0.0
+            for t in range(4):
+                q += chol_q[r, t] * chol_q[c, t]
+            cov[r, c] = cov[r, c] / max(n - 1, 1) + q
+    det = cov[0, 0] * cov[1, 1] - cov[0, 1] * cov[1, 0]
+    i00, i01, i11 = cov[1, 1] / det, -cov[0, 1] / det, cov[0, 0] / det
+    max_step = 3.0 * np.sqrt(cov[0, 0] + cov[1, 1])
+    e0, e1 = pm[0], pm[1]
+    expansions = 0
+    for it in range(newton + 1):
+        expand(pts, e0, e1, theta, sums)
+        expansions += 1
+        if it == newton:
+            break
+        g0 = sums[0] - (i00 * (e0 - pm[0]) + i01 * (e1 - pm[1]))
+        g1 = sums[1] - (i01 * (e0 - pm[0]) + i11 * (e1 - pm[1]))
+        h00, h01, h11 = i00 - sums[2], i01 - sums[3], i11 - sums[4]  # minus the Hessian
+        hd = h00 * h11 - h01 * h01
+        if h00 > 0.0 and hd > 0.0:
+            s0 = (h11 * g0 - h01 * g1) / hd
+            s1 = (h00 * g1 - h01 * g0) / hd
+            size2 = h00 * s0 * s0 + 2.0 * h01 * s0 * s1 + h11 * s1 * s1
+        else:
+            # Not concave here: a gradient step scaled by the predictive covariance instead.
+            s0 = cov[0, 0] * g0 + cov[0, 1] * g1
+            s1 = cov[1, 0] * g0 + cov[1, 1] * g1
+            size2 = np.inf
+        length = np.sqrt(s0 * s0 + s1 * s1)
+        if length > max_step:
+            s0 *= max_step / length
+            s1 *= max_step / length
+        if size2 < 0.01:
+            break
+        e0 += s0
+        e1 += s1
+    out[0], out[1] = e0, e1
+    return expansions
+
+
+#: The strata's per-point bounds hold for moves within this many surrogate sds of ``e``.
+BALL_SDS = 4.0
+
+
+@njit(cache=True)
+def _stratify(
+    pts: np.ndarray, cache_gen: np.ndarray, tb: np.ndarray, sums: np.ndarray, e0: float,
+    e1: float, theta: np.ndarray, bound: float, budget: float,
+) -> tuple[int, float, float]:
+    """Split the points after an expansion: ``(n_exact, rest_bound, ball)``.
+
+    ``ball`` is the radius around ``e`` within which the per-point bounds hold: ``BALL_SDS``
+    times the surrogate's largest standard deviation. ``budget`` is the mean number of points a
+    second stage has drawn with the global bound since the expansion
+    (:func:`~smcmc.kernels.proxy.split_exact` trades it against the exact stratum's size).
+    """
+    a, b, c = -sums[2], -sums[3], -sums[4]
+    det = a * c - b * b
+    if a <= 0.0 or det <= 0.0:
+        return 0, bound, 0.0  # no curvature, no scale: keep the global bound
+    lam_min = 0.5 * (a + c) - np.sqrt(0.25 * (a - c) ** 2 + b * b)
+    if lam_min <= 0.0:
+        return 0, bound, 0.0
+    ball = BALL_SDS / np.sqrt(lam_min)
+    tr = 0.5 * (theta[0] + theta[2])
+    lam_max = tr + np.sqrt(tr * tr - (theta[0] * theta[2] - theta[1] * theta[1]))
+    point_bounds(pts, e0, e1, theta, lam_max, ball, tb)
+    n_exact, rest = split_exact(pts, cache_gen, tb, bound, budget)
+    return n_exact, rest, ball
+
+
+@njit(cache=True)
+def screened_scan(
+    prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, a: np.ndarray, chol_q: np.ndarray,
+    q_prec: np.ndarray, chol_prop: np.ndarray, n_iter: int, n_burn: int, theta: np.ndarray,
+    bound: float, cfg: ScreenConfig, rng,
+):
+    """Run the ``N = n_iter`` iterations of one scan (module docstring).
+
+    Parameters
+    ----------
+    prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, theta, rng :
+        as :func:`smcmc.kernels.smcmc.standard_scan`.
+    bound : ``Y`` for first-order proxies, ``T`` for second-order ones
+        (:func:`smcmc.kernels.proxy.residual_range`).
+    cfg : :class:`ScreenConfig`.
+
+    Returns
+    -------
+    kept : (N - N_burn, 4) kept samples.
+    accepted : (2,) accepted joint draws and refinements.
+    sizes, looks : (N, 2) points drawn and looks of every second stage (0 when screened out).
+    passes : (2,) proposals that passed the screen (all of them without ``delayed``).
+    evaluations : terms ``l_i`` computed (cache hits excluded).
+    expansion_evaluations : points visited by expansions (one ``exp`` each) and by strata
+        splits (two).
+    expansions : number of expansions.
+    disagreements : (2,) audited decisions that differ from the exact one on the full data.
+    """
+    m = zx.shape[0]
+    kept = np.empty((n_iter - n_burn, 4))
+    accepted = np.zeros(2, dtype=np.int64)
+    passes = np.zeros(2, dtype=np.int64)
+    sizes = np.zeros((n_iter, 2), dtype=np.int64)
+    looks = np.zeros((n_iter, 2), dtype=np.int64)
+    disagreements = np.zeros(2, dtype=np.int64)
+    evaluations = 0
+    expansion_evaluations = 0
+    expansions = 0
+    pts = pack_points(zx, zy)
+    sums = np.zeros(5)
+    coef = np.zeros(5)
+    perm = np.arange(m)
+    ubuf = np.empty(UNIFORM_BLOCK)
+    upos = np.full(1, UNIFORM_BLOCK)
+    cache_gen = np.full(m, -1, dtype=np.int64)
+    gen = 0
+    prop_buf = np.empty(m)
+    rbuf = np.empty(m)
+    ends, logs = look_schedule(m, cfg.first_batch, cfg.gamma, cfg.delta, cfg.p)
+    tb = np.empty(m)
+    exact_buf = np.empty(m)
+    perm_rest = np.arange(m)
+    stratified = cfg.strata and cfg.subsample and cfg.order == 2
+    # The strata are rebuilt lazily after each expansion, once the second stages have drawn
+    # M points under the global bound: an O(M) split then costs at most what it can save.
+    split = False  # strata built for the current expansion point
+    drawn = 0  # points drawn by second stages since the expansion, global bound only
+    stages = 0  # the second stages that drew them
+    n_exact = 0
+    rest_bound = bound
+    ball = 0.0
+    ends_rest, logs_rest = ends, logs
+    xprev = np.empty(4)
+    x = np.empty(4)
+    xprev_s = np.empty(4)
+    xs = np.empty(4)
+    pred = np.empty(4)
+    work = np.empty(4)
+    exact_stage2 = not cfg.subsample
+
+    e0 = e1 = 0.0
+    if m > 0:
+        nx = _first_expansion(pts, prev, a, chol_q, theta, cfg.newton, sums, work)
+        e0, e1 = work[0], work[1]
+        expansion_evaluations += nx * m
+        expansions += nx
+    joint_draw(prev, a, chol_q, rng, xprev, x, work)
+    if m > 0:
+        # Start at the expansion point: where the surrogate is lighter-tailed than the
+        # likelihood, delayed acceptance from a far start stalls (the second stage rejects
+        # every move towards the mode), although its stationary law is exact.
+        x[0], x[1] = e0, e1
+    cur = 0.0
+    if exact_stage2:
+        cur = loglik_sum(zx, zy, x[0], x[1], theta)
+        evaluations += m
+    since = 0
+    half = n_burn // 2
+    burn_sum0 = burn_sum1 = 0.0
+    for it in range(n_iter):
+        if it == n_burn and n_burn > 0 and m > 0 and cfg.settle:
+            n_avg = n_burn - half
+            e0, e1 = burn_sum0 / n_avg, burn_sum1 / n_avg
+            expand(pts, e0, e1, theta, sums)
+            expansion_evaluations += m
+            expansions += 1
+            split, drawn, stages = False, 0, 0
+        for move in range(2):
+            threshold = propose(
+                move, prev, a, chol_q, chol_prop, q_prec, x, xprev, rng, xprev_s, xs, pred, work
+            )
+            prop = 0.0
+            if m == 0:
+                # No data: the likelihood ratio is 1 and the decision is the prior's.
+                acc = threshold < 0.0
+            else:
+                move_coefficients(cfg.order, x[0], x[1], xs[0], xs[1], e0, e1, coef)
+                total = proxy_sum(sums, coef)
+                if cfg.delayed:
+                    passed = total > threshold
+                    psi = np.log(rng.random()) / m if passed else 0.0
+                    proxy_mean = 0.0
+                else:
+                    passed = True
+                    psi = threshold / m
+                    proxy_mean = total / m
+                acc = False
+                s = 0
+                if passed:
+                    passes[move] += 1
+                    if exact_stage2:
+                        prop = loglik_sum(zx, zy, xs[0], xs[1], theta)
+                        evaluations += m
+                        s = m
+                        acc = (prop - cur - total) / m > psi
+                    else:
+                        inside = split and (
+                            (x[0] - e0) ** 2 + (x[1] - e1) ** 2 <= ball * ball
+                            and (xs[0] - e0) ** 2 + (xs[1] - e1) ** 2 <= ball * ball
+                        )
+                        if inside:
+                            # Exact stratum, then the rest against the shifted threshold:
+                            # sum_E r + sum_rest r + M (proxy_mean - psi) > 0.
+                            shift = m * (proxy_mean - psi)
+                            ev = 0
+                            for i in range(n_exact):
+                                lp = log_term(pts[i, 0] - xs[0], pts[i, 1] - xs[1], theta)
+                                ev += 1
+                                if cfg.cache and cache_gen[i] == gen:
+                                    lc = pts[i, CACHED]
+                                else:
+                                    lc = log_term(pts[i, 0] - x[0], pts[i, 1] - x[1], theta)
+                                    ev += 1
+                                    if cfg.cache:
+                                        pts[i, CACHED] = lc
+                                        cache_gen[i] = gen
+                                exact_buf[i] = lp
+                                shift += lp - lc - (
+                                    pts[i, 2] * coef[0] + pts[i, 3] * coef[1]
+                                    + pts[i, 4] * coef[2] + pts[i, 5] * coef[3]
+                                    + pts[i, 6] * coef[4]
+                                )
+                            m_rest = m - n_exact
+                            if m_rest == 0:
+                                acc, s_rest, w = shift > 0.0, 0, 0
+                            else:
+                                r_bound = residual_range(
+                                    cfg.order, rest_bound, x[0], x[1], xs[0], xs[1], e0, e1
+                                )
+                                acc, s_rest, w, ev2 = decide_packed(
+                                    pts[n_exact:], theta, x[0], x[1], xs[0], xs[1], coef, 0.0,
+                                    shift / m_rest, r_bound, ends_rest, logs_rest,
+                                    perm_rest[:m_rest], ubuf, upos, rng, cfg.cache,
+                                    cache_gen[n_exact:], gen, prop_buf, rbuf,
+                                )
+                                ev += ev2
+                            s = n_exact + s_rest
+                        else:
+                            r_bound = residual_range(
+                                cfg.order, bound, x[0], x[1], xs[0], xs[1], e0, e1
+                            )
+                            acc, s, w, ev = decide_packed(
+                                pts, theta, x[0], x[1], xs[0], xs[1], coef, psi, proxy_mean,
+                                r_bound, ends, logs, perm, ubuf, upos, rng, cfg.cache,
+                                cache_gen, gen, prop_buf, rbuf,
+                            )
+                            drawn += s
+                            stages += 1
+                        looks[it, move] = w
+                        evaluations += ev
+                        if cfg.audit:
+                            full = loglik_sum(zx, zy, xs[0], xs[1], theta) - loglik_sum(
+                                zx, zy, x[0], x[1], theta
+                            )
+                            if ((full - total) / m + proxy_mean > psi) != acc:
+                                disagreements[move] += 1
+                        if acc and cfg.cache:
+                            # The proposal's terms just computed are the new state's: keep them.
+                            gen += 1
+                            if inside:
+                                for i in range(n_exact):
+                                    pts[i, CACHED] = exact_buf[i]
+                                    cache_gen[i] = gen
+                                for t in range(s - n_exact):
+                                    row = n_exact + perm_rest[t]
+                                    pts[row, CACHED] = prop_buf[t]
+                                    cache_gen[row] = gen
+                            else:
+                                for t in range(s):
+                                    pts[perm[t], CACHED] = prop_buf[t]
+                                    cache_gen[perm[t]] = gen
+                    sizes[it, move] = s
+                    since += s
+            if acc:
+                accepted[move] += 1
+                x[:] = xs
+                cur = prop
+                if move == 0:
+                    xprev[:] = xprev_s
+        if stratified and not split and stages > 0 and drawn >= m:
+            n_exact, rest_bound, ball = _stratify(
+                pts, cache_gen, tb, sums, e0, e1, theta, bound, drawn / stages
+            )
+            perm_rest[: m - n_exact] = np.arange(m - n_exact)
+            ends_rest, logs_rest = look_schedule(
+                m - n_exact, cfg.first_batch, cfg.gamma, cfg.delta, cfg.p
+            )
+            expansion_evaluations += m
+            split = True
+        if it < n_burn:
+            if it >= half:
+                burn_sum0 += x[0]
+                burn_sum1 += x[1]
+            if (
+                cfg.kappa > 0.0 and m > 0 and since >= cfg.kappa * m
+                and _far(x[0], x[1], e0, e1, sums, cfg.rho)
+            ):
+                e0, e1 = x[0], x[1]
+                expand(pts, e0, e1, theta, sums)
+                expansion_evaluations += m
+                expansions += 1
+                since = 0
+                split, drawn, stages = False, 0, 0
+        else:
+            kept[it - n_burn] = x
+    return (
+        kept, accepted, sizes, looks, passes, evaluations, expansion_evaluations, expansions,
+        disagreements,
+    )
+

@@ -1,0 +1,417 @@
+"""The fast subsampled variant and exact delayed acceptance: bounds, proxies, strata, filters."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import smcmc
+from smcmc.kernels import proxy as kp
+from smcmc.kernels.subsample import look_delta, look_schedule
+from smcmc.models import PoissonClutterLikelihood, TrackingModel
+
+MODELS = [
+    PoissonClutterLikelihood(),
+    PoissonClutterLikelihood(meas_cov=[[2.0, 0.9], [0.9, 0.7]]),
+    PoissonClutterLikelihood(lambda_target=20.0, lambda_clutter=5000.0, clutter_area=100.0),
+    PoissonClutterLikelihood(meas_cov=0.25 * np.eye(2)),
+]
+
+
+def _directions(n: int) -> np.ndarray:
+    a = np.linspace(0.0, np.pi, n, endpoint=False)  # u and -u give opposite signs: half circle
+    return np.column_stack([np.cos(a), np.sin(a)])
+
+
+def _cubic(tensors: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``|T_i[u, u, u]|`` for every tensor and direction: (M, n_directions)."""
+    return np.abs(np.einsum("iabc,ka,kb,kc->ik", tensors, u, u, u, optimize=True))
+
+
+def _tracking(meas: PoissonClutterLikelihood) -> TrackingModel:
+    return TrackingModel(measurement=meas)
+
+
+# --- the third-derivative bound --------------------------------------------------------------
+
+
+@pytest.mark.parametrize("meas", MODELS)
+def test_third_derivatives_match_finite_differences_of_the_hessians(meas):
+    model = _tracking(meas)
+    rng = np.random.default_rng(0)
+    pts = rng.normal(0.0, 3.0, (200, 2))
+    x = np.array([0.3, -0.2])
+    t = model.third_derivatives(pts, x)
+    h = 1e-5
+    for c in range(2):
+        step = np.zeros(2)
+        step[c] = h
+        fd = (model.hessians(pts, x + step) - model.hessians(pts, x - step)) / (2 * h)
+        # Central differences err by O(h^2 |l''''|), far below 1e-5 at these scales.
+        np.testing.assert_allclose(t[:, :, :, c], fd, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(t, np.swapaxes(t, 1, 3), atol=1e-12)  # symmetric
+
+
+@pytest.mark.parametrize("meas", MODELS)
+def test_third_derivative_bound_holds_and_is_attained_on_a_dense_grid(meas):
+    model = _tracking(meas)
+    bound = meas.third_derivative_bound
+    reach = 9.0 * np.sqrt(np.linalg.eigvalsh(meas.meas_cov)[-1])  # w(1-w) is < 1e-12 beyond
+    g = np.linspace(-reach, reach, 301)
+    offsets = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+    vals = _cubic(model.third_derivatives(offsets, np.zeros(2)), _directions(90))
+    assert vals.max() <= bound
+    # The bound is the supremum, not just an upper bound: the grid comes within 2% of it
+    # (the grid step and the 2-degree direction step cost well under 1%).
+    assert vals.max() >= 0.98 * bound
+
+
+def test_third_derivative_bound_is_zero_without_clutter():
+    meas = PoissonClutterLikelihood(lambda_clutter=0.0)
+    assert meas.third_derivative_bound == 0.0
+    t = _tracking(meas).third_derivatives(np.random.default_rng(1).normal(0, 3, (50, 2)), [0, 0])
+    assert np.all(t == 0.0)  # the terms are exactly quadratic
+
+
+def test_point_bounds_cover_the_third_derivatives_within_the_ball():
+    meas = PoissonClutterLikelihood()
+    model = _tracking(meas)
+    g = np.linspace(-9.0, 9.0, 91)
+    z = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+    pts = kp.pack_points(z[:, 0].copy(), z[:, 1].copy())
+    e, radius = np.array([0.1, -0.05]), 0.4
+    tb = np.empty(len(z))
+    lam_max = float(np.linalg.eigvalsh(meas.precision)[-1])
+    kp.point_bounds(pts, e[0], e[1], meas.kernel_params, lam_max, radius, tb)
+    rng = np.random.default_rng(2)
+    u = _directions(60)
+    for _ in range(25):
+        ang, rad = rng.uniform(0, 2 * np.pi), radius * np.sqrt(rng.uniform())
+        xi = e + rad * np.array([np.cos(ang), np.sin(ang)])
+        assert np.all(_cubic(model.third_derivatives(z, xi), u).max(axis=1) <= tb)
+    # Useful, not just valid: most points' bounds are far below the global one.
+    assert np.median(tb) < meas.third_derivative_bound / 100
+
+
+# --- proxies and their remainders ------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def scene():
+    rng = np.random.default_rng(3)
+    target = rng.normal(0.0, 1.0, (500, 2))
+    clutter = rng.uniform(-100.0, 100.0, (2000, 2))
+    return np.vstack([target, clutter]), _tracking(PoissonClutterLikelihood())
+
+
+def _expanded(z, meas, e):
+    pts = kp.pack_points(z[:, 0].copy(), z[:, 1].copy())
+    sums = np.zeros(5)
+    kp.expand(pts, e[0], e[1], meas.kernel_params, sums)
+    return pts, sums
+
+
+def test_expansion_stores_gradients_hessians_and_their_sums(scene):
+    z, model = scene
+    e = np.array([0.05, 0.02])
+    pts, sums = _expanded(z, model.measurement, e)
+    grads, hess = model.gradients(z, e), model.hessians(z, e)
+    np.testing.assert_allclose(pts[:, kp.GX : kp.GY + 1], grads, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(pts[:, kp.HXX], hess[:, 0, 0], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(pts[:, kp.HXY], hess[:, 0, 1], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(pts[:, kp.HYY], hess[:, 1, 1], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(sums, pts[:, 2:7].sum(axis=0), rtol=1e-10)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_proxy_sum_is_the_sum_of_the_taylor_differences(scene, order):
+    z, model = scene
+    e = np.array([0.05, 0.02])
+    pts, sums = _expanded(z, model.measurement, e)
+    x, xs = np.array([0.1, -0.08]), np.array([-0.02, 0.11])
+    coef = np.empty(5)
+    kp.move_coefficients(order, x[0], x[1], xs[0], xs[1], e[0], e[1], coef)
+    h, k = x - e, xs - e
+    g, hess = model.gradients(z, e), model.hessians(z, e)
+    want = g @ (k - h)
+    if order == 2:
+        quad = np.einsum("a,iab,b->i", k, hess, k) - np.einsum("a,iab,b->i", h, hess, h)
+        want = want + 0.5 * quad
+    np.testing.assert_allclose(pts[:, 2:7] @ coef, want, rtol=1e-9, atol=1e-12)
+    assert kp.proxy_sum(sums, coef) == pytest.approx(want.sum(), rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_residual_range_covers_every_residual(scene, order):
+    z, model = scene
+    meas = model.measurement
+    bound = meas.third_derivative_bound if order == 2 else meas.hessian_bound
+    rng = np.random.default_rng(4)
+    for scale in (0.02, 0.1, 0.5, 2.0):  # local moves near e ... far from it
+        for _ in range(20):
+            e = rng.normal(0.0, scale, 2)
+            x, xs = e + rng.normal(0, scale, 2), e + rng.normal(0, scale, 2)
+            pts, _ = _expanded(z, meas, e)
+            coef = np.empty(5)
+            kp.move_coefficients(order, x[0], x[1], xs[0], xs[1], e[0], e[1], coef)
+            r = model.log_terms(z, xs) - model.log_terms(z, x) - pts[:, 2:7] @ coef
+            rng_bound = kp.residual_range(order, bound, x[0], x[1], xs[0], xs[1], e[0], e[1])
+            assert r.max() - r.min() <= rng_bound
+            assert 2 * np.abs(r).max() <= rng_bound
+
+
+def test_strata_bound_the_residuals_of_the_sampled_stratum(scene):
+    z, model = scene
+    meas = model.measurement
+    e = np.array([0.03, -0.02])
+    pts, _ = _expanded(z, meas, e)
+    cache_gen = np.arange(len(z))
+    tb = np.empty(len(z))
+    lam_max = float(np.linalg.eigvalsh(meas.precision)[-1])
+    ball = 0.2
+    kp.point_bounds(pts, e[0], e[1], meas.kernel_params, lam_max, ball, tb)
+    n_exact, rest_bound = kp.split_exact(pts, cache_gen, tb, meas.third_derivative_bound, 300.0)
+    assert 0 < n_exact < 100 and rest_bound < meas.third_derivative_bound / 4
+    zz = pts[:, :2]
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        x, xs = (e + ball * rng.uniform(-0.7, 0.7, 2) for _ in range(2))
+        coef = np.empty(5)
+        kp.move_coefficients(2, x[0], x[1], xs[0], xs[1], e[0], e[1], coef)
+        r = model.log_terms(zz, xs) - model.log_terms(zz, x) - pts[:, 2:7] @ coef
+        b = kp.residual_range(2, rest_bound, x[0], x[1], xs[0], xs[1], e[0], e[1])
+        assert 2 * np.abs(r[n_exact:]).max() <= b
+
+
+def test_split_exact_moves_whole_rows_and_reports_the_rest_bound():
+    rng = np.random.default_rng(6)
+    m = 1000
+    pts = rng.normal(size=(m, kp.PACKED_WIDTH))
+    pts[:, 0] = np.arange(m)  # row identity
+    before = pts.copy()
+    cache_gen = np.arange(m) * 10
+    tb = 10.0 ** rng.uniform(-8, 1, m)
+    tb0 = tb.copy()
+    # 1 point in 9 has T_i >= 1 = the bound: an exact stratum pays only for a budget of more
+    # than twice their number.
+    n, rest = kp.split_exact(pts, cache_gen, tb, 1.0, 5000.0)
+    ids = pts[:, 0].astype(int)
+    np.testing.assert_array_equal(np.sort(ids), np.arange(m))
+    np.testing.assert_array_equal(pts, before[ids])  # rows moved whole
+    np.testing.assert_array_equal(cache_gen, ids * 10)  # with their cache stamps
+    np.testing.assert_array_equal(tb, tb0[ids])
+    clipped = np.minimum(tb, 1.0)
+    assert n > 0 and clipped[:n].min() > clipped[n:].max()
+    assert rest == clipped[n:].max()
+    # A free global bound (no draws to save) keeps every point in the sampled stratum.
+    assert kp.split_exact(pts, cache_gen, tb, 1.0, 0.0) == (0, 1.0)
+
+
+def test_look_schedule_is_the_papers_batch_growth():
+    ends, logs = look_schedule(1000, 1, 1.2, 0.1, 2.0)
+    assert ends[0] == 1 and ends[-1] == 1000 and np.all(np.diff(ends) >= 1)
+    for w in range(1, len(ends) - 1):
+        assert ends[w] == min(1000, max(ends[w - 1] + 1, int(np.ceil(1.2 * ends[w - 1]))))
+    want = [np.log(3.0 / look_delta(w + 1, 0.1, 2.0)) for w in range(len(ends))]
+    np.testing.assert_allclose(logs, want)
+    e, _ = look_schedule(3, 8, 1.2, 0.1, 2.0)
+    assert list(e) == [3]
+
+
+# --- the filters ------------------------------------------------------------------------------
+
+FAST = ("subsampled", {})
+DELAYED = ("delayed", {})
+
+
+@pytest.mark.parametrize(
+    ("config", "options"),
+    [
+        ({}, {}),  # the paper's defaults
+        ({"lambda_target": 100.0, "lambda_clutter": 400.0}, {"delta": 0.05}),
+        ({"meas_cov": 0.25 * np.eye(2)}, {"gamma": 1.5, "first_batch": 4}),
+        ({}, {"strata": False}),
+        ({}, {"delayed": False}),
+    ],
+)
+def test_audit_disagreement_is_at_most_delta(config, options):
+    sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=5, **config), seed=9)
+    r = smcmc.track(sc, method="subsampled", seed=1, n_iter=300, n_burn=75, audit=True, **options)
+    audit = r.diagnostics["audit"]
+    # Every subsampled second stage is audited against the full-data decision. The guarantee
+    # is a disagreement probability <= delta per decision; we observe none.
+    assert audit["decisions"] >= 100
+    assert audit["disagreement_fraction"] <= options.get("delta", 0.1)
+    assert r.subsample_fraction < 0.5
+
+
+def test_caching_changes_no_decision():
+    sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=6), seed=5)
+    short = {"n_iter": 200, "n_burn": 50}
+    a = smcmc.track(sc, method="subsampled", seed=4, cache=True, **short)
+    b = smcmc.track(sc, method="subsampled", seed=4, cache=False, **short)
+    np.testing.assert_array_equal(a.particles, b.particles)
+    np.testing.assert_array_equal(a.diagnostics["sample_sizes"], b.diagnostics["sample_sizes"])
+    assert a.likelihood_evaluations < b.likelihood_evaluations
+    c = smcmc.track(sc, method="subsampled", seed=4, audit=True, **short)
+    np.testing.assert_array_equal(a.particles, c.particles)
+
+
+def test_accounting():
+    sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=4), seed=6)
+    r = smcmc.track(sc, method="subsampled", seed=2, n_iter=100, n_burn=20)
+    d = r.diagnostics
+    sizes = d["sample_sizes"]
+    m = sc.n_points
+    assert np.all(sizes >= 0) and np.all(sizes <= m[:, None, None])
+    # Screened-out proposals read no point; each drawn point costs one or two terms.
+    assert 0 < sizes.sum() <= r.likelihood_evaluations - d["expansion_evaluations"]
+    assert r.likelihood_evaluations - d["expansion_evaluations"] <= 2 * sizes.sum()
+    assert d["expansions"] >= sc.n_steps
+    assert d["expansion_evaluations"] >= d["expansions"] * m.min()
+    assert 0 < d["screen_pass"]["joint"] < d["screen_pass"]["refine"] < 1
+    full = smcmc.track(sc, method="delayed", seed=2, n_iter=100, n_burn=20)
+    dd = full.diagnostics
+    passes = round((dd["screen_pass"]["joint"] + dd["screen_pass"]["refine"]) * 100 * sc.n_steps)
+    # Exact delayed acceptance: M terms per passing proposal, plus the chain's start.
+    assert full.likelihood_evaluations - dd["expansion_evaluations"] == pytest.approx(
+        (passes / sc.n_steps + 1) * m.sum(), rel=0.05
+    )
+
+
+@pytest.mark.parametrize(("method", "options"), [FAST, DELAYED])
+def test_rmse_matches_standard_over_ten_seeds(method, options):
+    fast, std = [], []
+    for seed in range(10):
+        sc = smcmc.simulate(smcmc.ScenarioConfig(), seed=100 + seed)
+        fast.append(smcmc.track(sc, method=method, seed=seed, **options).mean_rmse)
+        std.append(smcmc.track(sc, method="standard", seed=seed).mean_rmse)
+    # Mean RMSE within 10% of the standard filter's on the same scenarios: each mean has a
+    # standard error of about 4% of itself over 10 seeds (benchmarks/RESULTS.md), so 10% is
+    # > 1.7 se of the paired difference even before pairing removes the scenario noise.
+    assert abs(np.mean(fast) / np.mean(std) - 1.0) < 0.10
+
+
+@pytest.mark.parametrize(("method", "options"), [FAST, DELAYED])
+def test_agrees_with_kalman_without_clutter(method, options):
+    """As for the standard sampler (tests/test_filters.py): same settings, same tolerances."""
+    sc = smcmc.simulate(smcmc.ScenarioConfig(lambda_clutter=0.0, lambda_target=20.0), seed=11)
+    kf = smcmc.track(sc, method="kalman")
+    r = smcmc.track(sc, method=method, seed=0, n_iter=2000, n_burn=500, **options)
+    kv = kf.covariances[:, range(4), range(4)]
+    # ESS of 10 per scan assumed (the standard sampler's measured minimum was 12.7); 80 z-scores
+    # at 4.5 sd have a union-bound false-alarm probability below 80 * 6.8e-6 = 5.4e-4.
+    z = (r.estimates - kf.estimates) / np.sqrt(kv / 10.0)
+    assert np.max(np.abs(z)) < 4.5
+    ratio = (r.covariances[:, range(4), range(4)] / kv).mean(axis=0)
+    # Sd of a variance estimate with ESS n is sqrt(2/n) of it; 20 scans x ESS 10 gives 0.1.
+    assert np.all(np.abs(ratio - 1.0) < 0.3)
+
+
+@pytest.fixture(scope="module")
+def one_scan():
+    """A scan of the paper's default scene with its previous particles."""
+    from smcmc.filters import make_problem
+
+    sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=2), seed=21)
+    prev = smcmc.track(sc, method="standard", seed=0).particles[0]
+    return make_problem(sc, None, None, None, None, None, None), prev
+
+
+def _chains(problem, prev, kernel, zshift=0.0, n_chains=6, n_iter=3000, n_burn=500):
+    """Posterior mean and sd of the position from independent chains on scan 1."""
+    from smcmc.kernels.screened import ScreenConfig, screened_scan
+    from smcmc.kernels.smcmc import standard_scan
+
+    meas = problem.model.measurement
+    a, chol_q, q_prec = problem.motion_matrices(1)
+    chol_prop = np.linalg.cholesky(0.01 * np.eye(4))
+    zx, zy = problem.zx[1] + zshift, problem.zy[1]
+    means, sds = [], []
+    for c in range(n_chains):
+        rng = np.random.default_rng(100 + c)
+        if kernel == "standard":
+            kept = standard_scan(
+                prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, meas.kernel_params,
+                rng,
+            )[0]
+        else:
+            cfg = ScreenConfig(
+                order=2, delayed=True, subsample=kernel == "fast", delta=0.1, gamma=1.2, p=2.0,
+                first_batch=1, newton=3, kappa=16.0, rho=2.0, settle=False, strata=True,
+                cache=True, audit=False,
+            )
+            kept = screened_scan(
+                prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, meas.kernel_params,
+                meas.third_derivative_bound, cfg, rng,
+            )[0]
+        means.append(kept[:, :2].mean(axis=0))
+        sds.append(kept[:, :2].std(axis=0))
+    return np.array(means), np.array(sds)
+
+
+def _same_posterior(a, b) -> bool:
+    (ma, sa), (mb, sb) = a, b
+    n = len(ma)
+    # Chains are independent: the spread of chain means gives each pooled mean's standard
+    # error; 4.5 se on 2 coordinates has a false-alarm probability below 1e-4. The pooled sds
+    # must agree within 25% (each chain's sd has ESS of order 100, so a few % of error).
+    se = np.sqrt(ma.var(axis=0, ddof=1) / n + mb.var(axis=0, ddof=1) / n)
+    means_ok = np.all(np.abs(ma.mean(axis=0) - mb.mean(axis=0)) < 4.5 * se + 1e-4)
+    sds_ok = np.all(np.abs(sa.mean(axis=0) / sb.mean(axis=0) - 1.0) < 0.25)
+    return bool(means_ok and sds_ok)
+
+
+@pytest.mark.parametrize("kernel", ["delayed", "fast"])
+def test_one_scan_posterior_matches_the_standard_sampler_in_clutter(one_scan, kernel):
+    problem, prev = one_scan
+    ref = _chains(problem, prev, "standard")
+    assert _same_posterior(_chains(problem, prev, kernel), ref)
+    # Negative control: the same check notices a posterior moved by 0.1 (about 2.5 sds).
+    assert not _same_posterior(_chains(problem, prev, kernel, zshift=0.1), ref)
+
+
+@pytest.mark.parametrize(("method", "options"), [FAST, DELAYED])
+@pytest.mark.parametrize("sizes", [[0, 0, 0], [1, 0, 2], [2, 1, 1]])
+def test_tiny_and_empty_scans_run(method, options, sizes):
+    rng = np.random.default_rng(0)
+    scans = [rng.normal(0.0, 1.0, (m, 2)) for m in sizes]
+    r = smcmc.track(
+        scans=scans, model=smcmc.TrackingModel(), prior_mean=np.zeros(4), prior_cov=np.eye(4),
+        method=method, seed=0, n_iter=100, n_burn=20, **options,
+    )
+    assert np.all(np.isfinite(r.estimates))
+    s = r.diagnostics.get("sample_sizes")
+    if s is not None:
+        for k, m in enumerate(sizes):
+            assert np.all((s[k] >= 0) & (s[k] <= m))
+
+
+@pytest.mark.parametrize(
+    ("method", "name", "value"),
+    [
+        ("subsampled", "variant", "quick"),
+        ("subsampled", "order", 3),
+        ("subsampled", "order", True),
+        ("subsampled", "first_batch", 0),
+        ("subsampled", "newton", -1),
+        ("subsampled", "kappa", -1.0),
+        ("subsampled", "rho", float("nan")),
+        ("subsampled", "settle", "yes"),
+        ("subsampled", "strata", 1),
+        ("subsampled", "delayed", None),
+        ("subsampled", "bound", "taylor"),  # an option of variant="paper" only
+        ("delayed", "delta", 0.1),  # exact: no error probability to set
+        ("delayed", "order", 0),
+    ],
+)
+def test_bad_options_name_the_parameter(method, name, value):
+    sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=1), seed=0)
+    with pytest.raises(ValueError, match=name):
+        smcmc.track(sc, method=method, n_iter=10, n_burn=2, **{name: value})
+
+
+def test_paper_variant_refuses_the_fast_options():
+    sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=1), seed=0)
+    with pytest.raises(ValueError, match=r"order.*variant='paper'"):
+        smcmc.track(sc, method="subsampled", variant="paper", order=2)
