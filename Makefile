@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 
-.PHONY: run test lint bench clean
+.PHONY: run test lint bench clean clean-cache
 
 $(BIN)/activate:
 	$(PYTHON) -m venv $(VENV)
@@ -25,5 +25,9 @@ bench: $(VENV)/.installed
 	$(BIN)/python -m pip install --quiet -e ".[test,bench]"
 	$(BIN)/smcmc bench --out benchmarks/results/suite
 
-clean:
+# numba caches kernels beside their sources and misses changes in a kernel's dependencies.
+clean-cache:
+	find src -name '*.nbi' -delete -o -name '*.nbc' -delete
+
+clean: clean-cache
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 from scipy import stats
 
 from smcmc import ConstantVelocity, PoissonClutterLikelihood, TrackingModel
@@ -119,6 +120,62 @@ def test_far_points_are_exact(model):
             scale = np.abs(want).max()
             np.testing.assert_allclose(grads, want, rtol=1e-12, atol=1e-13 * scale)
             np.testing.assert_allclose(hess, np.broadcast_to(-meas.precision, hess.shape))
+
+
+@njit
+def _plain_terms(zx, zy, px, py, theta):
+    """The term formula with no shortcut, compiled alike (same libm ``exp`` and ``log``)."""
+    out = np.empty(zx.shape[0])
+    a = np.exp(theta[3])
+    for i in range(zx.shape[0]):
+        dx, dy = zx[i] - px, zy[i] - py
+        q = theta[0] * dx * dx + 2.0 * theta[1] * dx * dy + theta[2] * dy * dy
+        out[i] = np.log(a * np.exp(-0.5 * q) + theta[4])
+    return out
+
+
+@pytest.mark.parametrize(
+    "meas",
+    [PoissonClutterLikelihood(), PoissonClutterLikelihood(meas_cov=[[2.0, 0.6], [0.6, 0.5]]),
+     PoissonClutterLikelihood(lambda_target=1e6, lambda_clutter=1e-3, clutter_area=1e6)],
+)
+def test_far_point_shortcut_changes_no_bit(meas):
+    """Beyond the cut the full formula rounds to log c: the shortcut returns that very value."""
+    from smcmc.kernels import likelihood as lk
+
+    theta = meas.kernel_params
+    assert theta[5] == lk.log_of(theta[4])  # log c exactly as the kernels compute it
+    cut = theta[3] - theta[5] + lk.FAR_EXPONENT
+    # Whitened radii straddling the cut densely, then far out.
+    r = np.concatenate([np.sqrt(2 * cut) + np.linspace(-3, 3, 20001), [50.0, 1e3, 1e5]])
+    ang = np.linspace(0, 2 * np.pi, r.size)
+    z = _offsets(meas, r, ang)
+    zx, zy = np.ascontiguousarray(z[:, 0]), np.ascontiguousarray(z[:, 1])
+    want = _plain_terms(zx, zy, 0.0, 0.0, theta)
+    np.testing.assert_array_equal(lk.log_terms(zx, zy, 0.0, 0.0, theta), want)
+    # The loop adds in order, like a left fold of the plain terms: the same bits.
+    acc = 0.0
+    for t in want:
+        acc += t
+    assert lk.loglik_sum(zx, zy, 0.0, 0.0, theta) == acc
+
+
+def test_weight_shortcut_changes_no_bit():
+    """Where exp overflows, w is 0 by the formula too: gradients and Hessians keep every bit."""
+    from smcmc.kernels import likelihood as lk
+
+    meas = PoissonClutterLikelihood()
+    theta = meas.kernel_params
+    edge = np.sqrt(2 * (lk.EXP_OVERFLOW - theta[5] + theta[3]))  # whitened radius of the cut
+    r = edge + np.linspace(-0.05, 0.05, 4001)
+    z = _offsets(meas, r, np.linspace(0, 2 * np.pi, r.size))
+    q = np.einsum("ni,ij,nj->n", z, meas.precision, z)
+    with np.errstate(over="ignore"):
+        w = 1.0 / (1.0 + np.exp(theta[5] - theta[3] + 0.5 * q))  # overflows to inf, w = 0
+    assert np.any(w == 0.0) and np.any(w > 0.0)  # the grid straddles the cut
+    want = w[:, None] * (z @ meas.precision)
+    np.testing.assert_array_equal(TrackingModel(measurement=meas).gradients(z, [0, 0]) == 0.0,
+                                  want == 0.0)
 
 
 # ---------------------------------------------------------------------------------------------

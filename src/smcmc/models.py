@@ -137,9 +137,8 @@ class PoissonClutterLikelihood:
         """The constants as the kernels' ``theta`` vector (``likelihood.THETA_FIELDS``)."""
         c = self.clutter_density
         p = self.precision
-        theta = np.array(
-            [p[0, 0], p[0, 1], p[1, 1], self.log_peak, c, math.log(c) if c > 0 else -math.inf]
-        )
+        log_c = lk.log_of(c) if c > 0 else -math.inf
+        theta = np.array([p[0, 0], p[0, 1], p[1, 1], self.log_peak, c, log_c])
         theta.setflags(write=False)
         return theta
 

@@ -17,6 +17,9 @@ The term is evaluated as ``log(a exp(-q/2) + c)`` with ``a = lambda_X / (2 pi sq
 one ``exp`` and one ``log``.  For ``c > 0`` this is exact to rounding for every offset (a far
 point underflows ``exp`` to 0 and gives ``log c``, which *is* its value to double precision);
 for ``c = 0`` the kernels switch to the closed form ``log a - q/2``, so no ``log(0)`` appears.
+A point so far that ``a e^{-q/2} + c`` rounds to ``c`` returns ``log c`` without computing the
+``exp`` and the ``log`` (:data:`FAR_EXPONENT`): the same bits, at a fraction of the cost, for
+most clutter points.
 """
 
 from __future__ import annotations
@@ -34,23 +37,40 @@ def quad(dx: float, dy: float, p00: float, p01: float, p11: float) -> float:
     return p00 * dx * dx + 2.0 * p01 * dx * dy + p11 * dy * dy
 
 
+#: ``q/2`` beyond ``log a - log c + FAR_EXPONENT`` makes ``a e^{-q/2} < c 2^-54``: the sum
+#: ``a e^{-q/2} + c`` then rounds to ``c`` and the term *is* ``log c``, bit for bit. Returning
+#: ``log c`` there skips the ``exp``, whose underflow path costs twice a normal call, for most
+#: clutter points. 54 ln 2 = 37.43, plus 1 of margin for the rounding of the constants.
+FAR_EXPONENT = 54.0 * 0.6931471805599453 + 1.0
+
+
 @njit(inline="always")
 def log_term(dx: float, dy: float, theta: np.ndarray) -> float:
     """``l_i`` for the offset ``(dx, dy) = z_i - Hx`` (paper, eq. for ``l_i``)."""
     q = quad(dx, dy, theta[0], theta[1], theta[2])
     if theta[4] > 0.0:
+        if 0.5 * q > theta[3] - theta[5] + FAR_EXPONENT:
+            return theta[5]
         return np.log(np.exp(theta[3] - 0.5 * q) + theta[4])
     return theta[3] - 0.5 * q
+
+
+@njit(cache=True)
+def log_of(c: float) -> float:
+    """``np.log`` as the kernels compute it: ``theta``'s ``log c`` comes from here, so that the
+    far-point shortcut returns exactly what the full formula would."""
+    return np.log(c)
 
 
 @njit(cache=True)
 def loglik_sum(zx: np.ndarray, zy: np.ndarray, px: float, py: float, theta: np.ndarray) -> float:
     """``sum_i l_i(x)`` over all points; the hot loop of the full-data samplers.
 
-    The ``c > 0`` branch is hoisted out of the loop so the loop body is branch-free. No
-    fastmath: reassociation and contraction let LLVM round differently depending on where the
-    loop is inlined, and a fresh compile then disagrees in the last bits with the cached one,
-    which breaks bit-for-bit reproducibility across processes. The loop is bound by ``exp``
+    The ``c > 0`` branch is hoisted out of the loop; far points take the exact shortcut of
+    :data:`FAR_EXPONENT`. No fastmath: reassociation and contraction let LLVM round
+    differently depending on where the loop is inlined, and a fresh compile then disagrees in
+    the last bits with the cached one, which breaks bit-for-bit reproducibility across
+    processes. The loop is bound by ``exp``
     and ``log`` anyway, not by the additions.
     """
     p00, p01, p11, log_a, c = theta[0], theta[1], theta[2], theta[3], theta[4]
@@ -58,10 +78,13 @@ def loglik_sum(zx: np.ndarray, zy: np.ndarray, px: float, py: float, theta: np.n
     n = zx.shape[0]
     if c > 0.0:
         a = np.exp(log_a)
+        log_c = theta[5]
+        cut = log_a - log_c + FAR_EXPONENT
         for i in range(n):
             dx = zx[i] - px
             dy = zy[i] - py
-            s += np.log(a * np.exp(-0.5 * quad(dx, dy, p00, p01, p11)) + c)
+            h = 0.5 * quad(dx, dy, p00, p01, p11)
+            s += log_c if h > cut else np.log(a * np.exp(-h) + c)
     else:
         for i in range(n):
             dx = zx[i] - px
@@ -81,10 +104,21 @@ def log_terms(
     return out
 
 
+#: ``exp`` overflows to ``inf`` beyond ``log(DBL_MAX) = 709.7827``, where ``w`` is exactly 0.
+EXP_OVERFLOW = 709.79
+
+
 @njit(inline="always")
 def target_weight(q: float, theta: np.ndarray) -> float:
-    """``w = a e^{-q/2} / (a e^{-q/2} + c)``, written so that ``c = 0`` gives 1 and far gives 0."""
-    return 1.0 / (1.0 + np.exp(theta[5] - theta[3] + 0.5 * q))
+    """``w = a e^{-q/2} / (a e^{-q/2} + c)``, written so that ``c = 0`` gives 1 and far gives 0.
+
+    Where the ``exp`` would overflow, ``w`` is 0 either way: returning it directly skips the
+    overflow path of ``exp``, which costs several normal calls, for most clutter points.
+    """
+    t = theta[5] - theta[3] + 0.5 * q
+    if t > EXP_OVERFLOW:
+        return 0.0
+    return 1.0 / (1.0 + np.exp(t))
 
 
 @njit(inline="always")
