@@ -730,6 +730,17 @@ def _method_options(method: str, args: argparse.Namespace) -> dict[str, Any]:
 _NEGATED_FLAGS = {"cache": "--no-cache", "delayed": "--no-delayed", "strata": "--no-strata"}
 
 
+def _warm_up(method: str, options: dict[str, Any]) -> None:
+    """Load (or compile) a method's kernels on a tiny problem, so that the reported seconds of
+    the real run are the filtering's, not numba's."""
+    if method == "kalman":
+        return  # no compiled kernel
+    tiny = smcmc.simulate(
+        smcmc.ScenarioConfig(n_steps=2, lambda_target=20.0, lambda_clutter=80.0), seed=0
+    )
+    smcmc.track(tiny, method=method, n_iter=10, n_burn=2, **options)
+
+
 def _reject_unused_options(args: argparse.Namespace, method_names: Sequence[str]) -> None:
     """A method option that none of the methods run takes is a mistake, not a no-op."""
     used = {attr for m in method_names for _, attr in METHOD_OPTIONS.get(m, ())}
@@ -780,6 +791,7 @@ def _run_track(args: argparse.Namespace) -> int:
     iters = _iteration_options(args)
     results = []
     for m in method_names:
+        _warm_up(m, _method_options(m, args))
         with _progress(len(inp.scans), m, show) as tick:
             results.append(
                 smcmc.track(
