@@ -460,8 +460,8 @@ def _run_kalman(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, ti
 
 #: Defaults of the paper's subsampling parameters (paper, Section "Parameters").
 SUBSAMPLE_DEFAULTS = {"delta": 0.1, "gamma": 1.2, "p": 2.0, "bound": "taylor"}
-#: Defaults of ``variant="fast"``: second-order proxies, delayed acceptance, re-expansion during
-#: burn-in (measured in ``benchmarks/RESULTS.md``).
+#: Defaults of ``variant="fast"``: second-order proxies, Newton expansion, delayed acceptance and
+#: strata; ``kappa`` re-expands only as a safety net (choices measured in benchmarks/RESULTS.md).
 FAST_DEFAULTS = {
     "delta": 0.1, "gamma": 1.2, "p": 2.0, "order": 2, "delayed": True, "first_batch": 1,
     "newton": 3, "kappa": 16.0, "rho": 2.0, "settle": False, "strata": True,
