@@ -273,7 +273,10 @@ def test_accounting():
     full = smcmc.track(sc, method="delayed", seed=2, n_iter=100, n_burn=20)
     dd = full.diagnostics
     passes = round((dd["screen_pass"]["joint"] + dd["screen_pass"]["refine"]) * 100 * sc.n_steps)
-    # Exact delayed acceptance: M terms per passing proposal, plus the chain's start.
+    # Exact delayed acceptance: M terms per passing proposal, plus the chain's start. Passes
+    # are reported over all scans, not per scan, so the check uses their mean times sum M_k;
+    # the error is their covariance across scans, bounded by the spread of M_k (Poisson, about
+    # 2 % at 2500 points), well inside 5 %.
     assert full.likelihood_evaluations - dd["expansion_evaluations"] == pytest.approx(
         (passes / sc.n_steps + 1) * m.sum(), rel=0.05
     )
@@ -354,8 +357,11 @@ def _same_posterior(a, b) -> bool:
     (ma, sa), (mb, sb) = a, b
     n = len(ma)
     # Chains are independent: the spread of chain means gives each pooled mean's standard
-    # error; 4.5 se on 2 coordinates has a false-alarm probability below 1e-4. The pooled sds
-    # must agree within 25% (each chain's sd has ESS of order 100, so a few % of error).
+    # error; 4.5 se on 2 coordinates has a false-alarm probability below 1e-4. The 1e-4 floor
+    # (a 400th of the posterior sd) only guards a spread that happens to be near 0: measured,
+    # the combined se is 1.2e-3 to 1.7e-3. The pooled sds must agree within 25%: the per-chain
+    # sds were measured to scatter by 2.5-5.7 % (standard, delayed, fast), so each pooled sd
+    # is known to about 2 %.
     se = np.sqrt(ma.var(axis=0, ddof=1) / n + mb.var(axis=0, ddof=1) / n)
     means_ok = np.all(np.abs(ma.mean(axis=0) - mb.mean(axis=0)) < 4.5 * se + 1e-4)
     sds_ok = np.all(np.abs(sa.mean(axis=0) / sb.mean(axis=0) - 1.0) < 0.25)

@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 import os
 import platform
-import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -101,7 +100,7 @@ def config_names() -> tuple[str, ...]:
 
 def machine() -> dict[str, Any]:
     """Cores, CPU model and versions: printed with every table and stored with the CSV."""
-    import numba
+    from smcmc.experiments.store import versions
 
     cpu = platform.processor() or "unknown"
     try:
@@ -109,12 +108,10 @@ def machine() -> dict[str, Any]:
             cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
     except (OSError, StopIteration):
         pass
+    v_ = versions()
     return {
-        "cores": os.cpu_count(),
-        "cpu": cpu,
-        "python": sys.version.split()[0],
-        "numpy": np.__version__,
-        "numba": numba.__version__,
+        "cores": v_["cpu_count"], "cpu": cpu, "python": v_["python"], "numpy": v_["numpy"],
+        "numba": v_["numba"],
     }
 
 

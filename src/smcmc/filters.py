@@ -350,45 +350,57 @@ def _sample_moments(kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return kept.mean(axis=0), np.cov(kept, rowvar=False)
 
 
-@register("standard", _mcmc_options, takes=("proposal_cov",))
-def _run_standard(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
+def _chain(problem: Problem, base, n_keep: int, scan: Callable, tick) -> tuple:
+    """The outer loop of Algorithm 1, shared by the MCMC runners.
+
+    ``scan(k, prev, a, chol_q, q_prec, rng)`` runs scan ``k`` from the particles ``prev`` and
+    returns ``(kept, *counters)``; the kept samples become the next scan's particles. Returns
+    the particles, the estimates, the covariances and each counter stacked over the scans
+    (``(T, ...)`` arrays).
+    """
     t = problem.n_steps
-    n_keep = n_iter - n_burn
-    theta = problem.model.measurement.kernel_params
-    chol_prop = np.linalg.cholesky(opts["proposal_cov"])
     particles = np.empty((t, n_keep, STATE_DIM))
     est = np.empty((t, STATE_DIM))
     covs = np.empty((t, STATE_DIM, STATE_DIM))
-    accepted = np.zeros(2, dtype=np.int64)
-    evaluations = 0
+    outs = []
     prev = initial_particles(problem, base, n_keep)
     for k in range(t):
         a, chol_q, q_prec = problem.motion_matrices(k)
-        kept, acc, ev = standard_scan(
-            prev,
-            problem.zx[k],
-            problem.zy[k],
-            a,
-            chol_q,
-            q_prec,
-            chol_prop,
-            n_iter,
-            n_burn,
-            theta,
-            seeds.generator(base, seeds.SCAN, k),
-        )
+        kept, *out = scan(k, prev, a, chol_q, q_prec, seeds.generator(base, seeds.SCAN, k))
         particles[k] = prev = kept
         est[k], covs[k] = _sample_moments(kept)
-        accepted += acc
-        evaluations += ev
+        outs.append(out)
         tick(k + 1)
-    rate = accepted / float(n_iter * t)
+    counters = tuple(np.stack([np.asarray(o[i]) for o in outs]) for i in range(len(outs[0])))
+    return particles, est, covs, counters
+
+
+def _acceptance(accepted: np.ndarray, n_iter: int) -> dict[str, float]:
+    """Acceptance rate per move type from the ``(T, 2)`` accepted counts."""
+    rate = accepted.sum(axis=0) / float(n_iter * accepted.shape[0])
+    return {"joint": float(rate[0]), "refine": float(rate[1])}
+
+
+@register("standard", _mcmc_options, takes=("proposal_cov",))
+def _run_standard(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
+    theta = problem.model.measurement.kernel_params
+    chol_prop = np.linalg.cholesky(opts["proposal_cov"])
+
+    def scan(k, prev, a, chol_q, q_prec, rng):
+        return standard_scan(
+            prev, problem.zx[k], problem.zy[k], a, chol_q, q_prec, chol_prop, n_iter, n_burn,
+            theta, rng,
+        )
+
+    particles, est, covs, (accepted, evaluations) = _chain(
+        problem, base, n_iter - n_burn, scan, tick
+    )
     return {
         "estimates": est,
         "covariances": covs,
         "particles": particles,
-        "evaluations": evaluations,
-        "acceptance": {"joint": float(rate[0]), "refine": float(rate[1])},
+        "evaluations": int(evaluations.sum()),
+        "acceptance": _acceptance(accepted, n_iter),
     }
 
 
@@ -566,41 +578,26 @@ def _run_delayed(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, t
 def _run_screened(
     problem: Problem, base, n_iter: int, n_burn: int, opts: dict, cfg: ScreenConfig, tick
 ) -> dict:
-    t = problem.n_steps
-    n_keep = n_iter - n_burn
     meas = problem.model.measurement
     theta = meas.kernel_params
     bound = meas.third_derivative_bound if cfg.order == 2 else meas.hessian_bound
     chol_prop = np.linalg.cholesky(opts["proposal_cov"])
-    particles = np.empty((t, n_keep, STATE_DIM))
-    est = np.empty((t, STATE_DIM))
-    covs = np.empty((t, STATE_DIM, STATE_DIM))
-    sizes = np.empty((t, n_iter, 2), dtype=np.int64)
-    looks = np.empty((t, n_iter, 2), dtype=np.int64)
-    accepted = np.zeros(2, dtype=np.int64)
-    passes = np.zeros(2, dtype=np.int64)
-    disagree = np.zeros(2, dtype=np.int64)
-    evaluations = expansion_evaluations = expansions = 0
-    prev = initial_particles(problem, base, n_keep)
-    for k in range(t):
-        a, chol_q, q_prec = problem.motion_matrices(k)
-        kept, acc, sizes[k], looks[k], ps, ev, xev, nx, dis = screened_scan(
+
+    def scan(k, prev, a, chol_q, q_prec, rng):
+        return screened_scan(
             prev, problem.zx[k], problem.zy[k], a, chol_q, q_prec, chol_prop, n_iter, n_burn,
-            theta, bound, cfg, seeds.generator(base, seeds.SCAN, k),
+            theta, bound, cfg, rng,
         )
-        particles[k] = prev = kept
-        est[k], covs[k] = _sample_moments(kept)
-        accepted += acc
-        passes += ps
-        disagree += dis
-        evaluations += ev
-        expansion_evaluations += xev
-        expansions += nx
-        tick(k + 1)
-    decisions = float(n_iter * t)
+
+    particles, est, covs, counters = _chain(problem, base, n_iter - n_burn, scan, tick)
+    accepted, sizes, looks, passes, evaluations, expansion_evaluations, expansions, disagree = (
+        counters
+    )
+    passes = passes.sum(axis=0)
+    decisions = float(n_iter * problem.n_steps)
     diagnostics: dict[str, Any] = {
-        "expansion_evaluations": int(expansion_evaluations),
-        "expansions": int(expansions),
+        "expansion_evaluations": int(expansion_evaluations.sum()),
+        "expansions": int(expansions.sum()),
         "screen_pass": {
             "joint": float(passes[0] / decisions), "refine": float(passes[1] / decisions)
         },
@@ -610,13 +607,12 @@ def _run_screened(
         diagnostics["sample_sizes"] = sizes
         diagnostics["looks"] = looks
     if cfg.audit:
-        diagnostics["audit"] = _audit_summary(disagree, int(passes.sum()))
-    rate = accepted / decisions
+        diagnostics["audit"] = _audit_summary(disagree.sum(axis=0), int(passes.sum()))
     return {
         "estimates": est, "covariances": covs, "particles": particles,
-        "evaluations": evaluations + expansion_evaluations,
+        "evaluations": int(evaluations.sum() + expansion_evaluations.sum()),
         "subsample_fraction": subsample_fraction(sizes, problem.n_points),
-        "acceptance": {"joint": float(rate[0]), "refine": float(rate[1])},
+        "acceptance": _acceptance(accepted, n_iter),
         "diagnostics": diagnostics,
     }
 
@@ -630,50 +626,33 @@ def _audit_summary(disagree: np.ndarray, decisions: int) -> dict[str, Any]:
 
 
 def _run_paper(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
-    t = problem.n_steps
-    n_keep = n_iter - n_burn
     meas = problem.model.measurement
     theta = meas.kernel_params
     lo, hi = meas.term_bounds
     span = hi - lo  # infinite without clutter: the data-free bound then never stops early
     chol_prop = np.linalg.cholesky(opts["proposal_cov"])
-    particles = np.empty((t, n_keep, STATE_DIM))
-    est = np.empty((t, STATE_DIM))
-    covs = np.empty((t, STATE_DIM, STATE_DIM))
-    sizes = np.empty((t, n_iter, 2), dtype=np.int64)
-    looks = np.empty((t, n_iter, 2), dtype=np.int64)
-    accepted = np.zeros(2, dtype=np.int64)
-    disagree = np.zeros(2, dtype=np.int64)
-    evaluations = gradient_evaluations = 0
-    prev = initial_particles(problem, base, n_keep)
-    for k in range(t):
-        a, chol_q, q_prec = problem.motion_matrices(k)
-        kept, acc, sizes[k], looks[k], ev, gev, dis = subsampled_scan(
+
+    def scan(k, prev, a, chol_q, q_prec, rng):
+        return subsampled_scan(
             prev, problem.zx[k], problem.zy[k], a, chol_q, q_prec, chol_prop, n_iter, n_burn,
             theta, meas.hessian_bound, span, opts["delta"], opts["gamma"], opts["p"],
-            BOUND_MODES[opts["bound"]], opts["cache"], opts["audit"],
-            seeds.generator(base, seeds.SCAN, k),
+            BOUND_MODES[opts["bound"]], opts["cache"], opts["audit"], rng,
         )
-        particles[k] = prev = kept
-        est[k], covs[k] = _sample_moments(kept)
-        accepted += acc
-        disagree += dis
-        evaluations += ev
-        gradient_evaluations += gev
-        tick(k + 1)
-    rate = accepted / float(n_iter * t)
+
+    particles, est, covs, counters = _chain(problem, base, n_iter - n_burn, scan, tick)
+    accepted, sizes, looks, evaluations, gradient_evaluations, disagree = counters
     diagnostics = subsample_diagnostics(sizes, looks, problem.n_points, n_burn)
-    diagnostics["gradient_evaluations"] = int(gradient_evaluations)
+    diagnostics["gradient_evaluations"] = int(gradient_evaluations.sum())
     diagnostics["sample_sizes"] = sizes
     diagnostics["looks"] = looks
     if opts["audit"]:
         decisions = n_iter * int(np.count_nonzero(problem.n_points))
-        diagnostics["audit"] = _audit_summary(disagree, 2 * decisions)
+        diagnostics["audit"] = _audit_summary(disagree.sum(axis=0), 2 * decisions)
     return {
         "estimates": est, "covariances": covs, "particles": particles,
-        "evaluations": evaluations,
+        "evaluations": int(evaluations.sum()),
         "subsample_fraction": subsample_fraction(sizes, problem.n_points),
-        "acceptance": {"joint": float(rate[0]), "refine": float(rate[1])},
+        "acceptance": _acceptance(accepted, n_iter),
         "diagnostics": diagnostics,
     }
 
