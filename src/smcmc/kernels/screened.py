@@ -38,7 +38,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from smcmc.kernels.likelihood import loglik_sum
+from smcmc.kernels.likelihood import log_term, loglik_sum
 from smcmc.kernels.moves import joint_draw, predict, propose
 from smcmc.kernels.proxy import (
     CACHED,
@@ -50,12 +50,7 @@ from smcmc.kernels.proxy import (
     residual_range,
     split_exact,
 )
-from smcmc.kernels.subsample import (
-    UNIFORM_BLOCK,
-    decide_packed,
-    look_schedule,
-    packed_residual,
-)
+from smcmc.kernels.subsample import UNIFORM_BLOCK, decide_packed, look_schedule
 
 
 class ScreenConfig(NamedTuple):
@@ -327,13 +322,24 @@ def screened_scan(
                             # sum_E r + sum_rest r + M (proxy_mean - psi) > 0.
                             shift = m * (proxy_mean - psi)
                             ev = 0
+                            # Written out like decide_packed's loop (its comment says why).
                             for i in range(n_exact):
-                                r, exact_buf[i], ev_i = packed_residual(
-                                    pts, i, x[0], x[1], xs[0], xs[1], coef, theta, cfg.cache,
-                                    cache_gen, gen,
+                                lp = log_term(pts[i, 0] - xs[0], pts[i, 1] - xs[1], theta)
+                                ev += 1
+                                if cfg.cache and cache_gen[i] == gen:
+                                    lc = pts[i, CACHED]
+                                else:
+                                    lc = log_term(pts[i, 0] - x[0], pts[i, 1] - x[1], theta)
+                                    ev += 1
+                                    if cfg.cache:
+                                        pts[i, CACHED] = lc
+                                        cache_gen[i] = gen
+                                exact_buf[i] = lp
+                                shift += lp - lc - (
+                                    pts[i, 2] * coef[0] + pts[i, 3] * coef[1]
+                                    + pts[i, 4] * coef[2] + pts[i, 5] * coef[3]
+                                    + pts[i, 6] * coef[4]
                                 )
-                                ev += ev_i
-                                shift += r
                             m_rest = m - n_exact
                             if m_rest == 0:
                                 acc, s_rest, w = shift > 0.0, 0, 0

@@ -47,21 +47,6 @@ def bernstein_radius(var: float, s: int, rng_bound: float, delta_w: float) -> fl
 
 
 @njit(inline="always")
-def draw_point(t: int, m: int, perm: np.ndarray, ubuf: np.ndarray, upos: np.ndarray, rng) -> int:
-    """Draw the ``t``-th point without replacement: one step of a partial Fisher-Yates shuffle of
-    ``perm``, with the uniform taken from the bulk buffer ``ubuf`` (refilled from ``rng``)."""
-    if upos[0] == ubuf.shape[0]:
-        ubuf[:] = rng.random(ubuf.shape[0])
-        upos[0] = 0
-    j = t + int(ubuf[upos[0]] * (m - t))
-    upos[0] += 1
-    i = perm[j]
-    perm[j] = perm[t]
-    perm[t] = i
-    return i
-
-
-@njit(inline="always")
 def merge_batch(
     rbuf: np.ndarray, s: int, b: int, bsum: float, mean: float, m2: float
 ) -> tuple[float, float]:
@@ -151,7 +136,14 @@ def decide(
         # Draw the batch without replacement and evaluate its proxy-corrected terms.
         bsum = 0.0
         for t in range(s, b):
-            i = draw_point(t, m, perm, ubuf, upos, rng)
+            if upos[0] == ubuf.shape[0]:
+                ubuf[:] = rng.random(ubuf.shape[0])
+                upos[0] = 0
+            j = t + int(ubuf[upos[0]] * (m - t))
+            upos[0] += 1
+            i = perm[j]
+            perm[j] = perm[t]
+            perm[t] = i
             lp = log_term(zx[i] - xs0, zy[i] - xs1, theta)
             evaluations += 1
             if use_cache and cache_gen[i] == gen:
@@ -237,32 +229,6 @@ def look_schedule(m: int, first: int, gamma: float, delta: float, p: float):
     return ends[:n], logs[:n]
 
 
-@njit(inline="always")
-def packed_residual(
-    pts: np.ndarray, i: int, x0: float, x1: float, xs0: float, xs1: float, coef: np.ndarray,
-    theta: np.ndarray, use_cache: bool, cache_gen: np.ndarray, gen: int,
-) -> tuple[float, float, int]:
-    """``(r_i, l_i(x*), terms computed)`` for row ``i`` of the packed points.
-
-    ``r_i = l_i(x*) - l_i(x) - P_i . coef`` (:mod:`smcmc.kernels.proxy`). The current state's
-    term comes from column ``CACHED`` when ``cache_gen[i] == gen``, and is stored there when
-    computed.
-    """
-    row = pts[i]
-    lp = log_term(row[0] - xs0, row[1] - xs1, theta)
-    ev = 1
-    if use_cache and cache_gen[i] == gen:
-        lc = row[7]
-    else:
-        lc = log_term(row[0] - x0, row[1] - x1, theta)
-        ev += 1
-        if use_cache:
-            row[7] = lc
-            cache_gen[i] = gen
-    proxy = row[2] * coef[0] + row[3] * coef[1] + row[4] * coef[2] + row[5] * coef[3]
-    return lp - lc - (proxy + row[6] * coef[4]), lp, ev
-
-
 @njit(cache=True)
 def decide_packed(
     pts: np.ndarray, theta: np.ndarray, x0: float, x1: float, xs0: float, xs1: float,
@@ -288,16 +254,35 @@ def decide_packed(
     mean = 0.0
     m2 = 0.0
     evaluations = 0
+    c0, c1, c2, c3, c4 = coef[0], coef[1], coef[2], coef[3], coef[4]
     while True:
         b = ends[w]
         bsum = 0.0
+        # The draw and the residual are written out here as in :func:`decide`, not shared
+        # through inline helpers: with the helpers the fast variant ran 30 % slower at 2500
+        # points (1.27 against 0.96 ms a scan, measured).
         for t in range(s, b):
-            i = draw_point(t, m, perm, ubuf, upos, rng)
-            r, lp, ev = packed_residual(
-                pts, i, x0, x1, xs0, xs1, coef, theta, use_cache, cache_gen, gen
-            )
-            evaluations += ev
+            if upos[0] == ubuf.shape[0]:
+                ubuf[:] = rng.random(ubuf.shape[0])
+                upos[0] = 0
+            j = t + int(ubuf[upos[0]] * (m - t))
+            upos[0] += 1
+            i = perm[j]
+            perm[j] = perm[t]
+            perm[t] = i
+            row = pts[i]
+            lp = log_term(row[0] - xs0, row[1] - xs1, theta)
+            evaluations += 1
+            if use_cache and cache_gen[i] == gen:
+                lc = row[7]
+            else:
+                lc = log_term(row[0] - x0, row[1] - x1, theta)
+                evaluations += 1
+                if use_cache:
+                    row[7] = lc
+                    cache_gen[i] = gen
             prop_buf[t] = lp
+            r = lp - lc - (row[2] * c0 + row[3] * c1 + row[4] * c2 + row[5] * c3 + row[6] * c4)
             rbuf[t] = r
             bsum += r
         mean, m2 = merge_batch(rbuf, s, b, bsum, mean, m2)
