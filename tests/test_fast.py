@@ -269,7 +269,8 @@ def test_accounting():
     assert r.likelihood_evaluations - d["expansion_evaluations"] <= 2 * sizes.sum()
     assert d["expansions"] >= sc.n_steps
     assert d["expansion_evaluations"] >= d["expansions"] * m.min()
-    assert 0 < d["screen_pass"]["joint"] < d["screen_pass"]["refine"] < 1
+    # The chain starts at the mode, so joint draws from the broad predictive rarely pass.
+    assert 0 <= d["screen_pass"]["joint"] < d["screen_pass"]["refine"] < 1
     full = smcmc.track(sc, method="delayed", seed=2, n_iter=100, n_burn=20)
     dd = full.diagnostics
     passes = round((dd["screen_pass"]["joint"] + dd["screen_pass"]["refine"]) * 100 * sc.n_steps)
@@ -342,7 +343,7 @@ def _chains(problem, prev, kernel, zshift=0.0, n_chains=6, n_iter=3000, n_burn=5
             cfg = ScreenConfig(
                 order=2, delayed=True, subsample=kernel == "fast", delta=0.1, gamma=1.2, p=2.0,
                 first_batch=1, newton=3, kappa=16.0, rho=2.0, settle=False, strata=True,
-                cache=True, audit=False,
+                cache=True, audit=False, guard=0.5,
             )
             kept = screened_scan(
                 prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, meas.kernel_params,
@@ -406,6 +407,8 @@ def test_tiny_and_empty_scans_run(method, options, sizes):
         ("subsampled", "settle", "yes"),
         ("subsampled", "strata", 1),
         ("subsampled", "delayed", None),
+        ("subsampled", "guard", 1.5),
+        ("delayed", "guard", -0.1),
         ("subsampled", "bound", "taylor"),  # an option of variant="paper" only
         ("delayed", "delta", 0.1),  # exact: no error probability to set
         ("delayed", "order", 0),
@@ -421,3 +424,79 @@ def test_paper_variant_refuses_the_fast_options():
     sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=1), seed=0)
     with pytest.raises(ValueError, match=r"order.*variant='paper'"):
         smcmc.track(sc, method="subsampled", variant="paper", order=2)
+
+
+def _two_clusters(separation: float = 5.0, n_each: int = 40, seed: int = 3):
+    """One scan with two equal target-like clusters either side of the predicted mean."""
+    rng = np.random.default_rng(seed)
+    half = separation / 2.0
+    pts = np.vstack([
+        rng.normal([-half, 0.0], 1.0, (n_each, 2)),
+        rng.normal([half, 0.0], 1.0, (n_each, 2)),
+        rng.uniform(-20.0, 20.0, (200, 2)),
+    ])
+    model = smcmc.TrackingModel(
+        smcmc.ConstantVelocity(dt=1.0, sigma_x=0.5),
+        smcmc.PoissonClutterLikelihood(
+            lambda_target=float(n_each), lambda_clutter=200.0, clutter_area=1600.0
+        ),
+    )
+    return dict(scans=[pts], model=model, prior_mean=np.zeros(4),
+                prior_cov=np.diag([9.0, 9.0, 1e-4, 1e-4]))
+
+
+@pytest.mark.parametrize(("method", "options"), [FAST, DELAYED])
+def test_guard_keeps_both_modes_of_a_bimodal_scan(method, options):
+    data = _two_clusters()
+    ref = smcmc.track(**data, method="standard", seed=0, n_iter=4000, n_burn=500)
+    on = smcmc.track(**data, method=method, seed=0, n_iter=4000, n_burn=500, **options)
+    off = smcmc.track(**data, method=method, seed=0, n_iter=4000, n_burn=500, guard=0.0,
+                      **options)
+    right = [float(np.mean(r.particles[0][:, 0] > 0.0)) for r in (ref, on, off)]
+    assert on.diagnostics["guard"]["bimodal_scans"] == 1
+    assert off.diagnostics["guard"]["screen_off_fraction"] == 0.0
+    # The standard chain crosses between the modes through its joint draws and puts 0.80 of
+    # its samples on the right (the draw of the points favours that side), the guarded one 0.89:
+    # 0.2 of slack covers the error of chains that cross only a few dozen times.
+    assert abs(right[1] - right[0]) < 0.2
+    # Negative control: with the guard off, the screen's quadratic around one mode never lets
+    # the chain into the other.
+    assert min(right[2], 1.0 - right[2]) < 0.02
+
+
+def test_guard_switches_the_screen_off_for_few_target_points():
+    sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=3, lambda_target=4.0), seed=5)
+    r = smcmc.track(sc, method="subsampled", seed=0)
+    g = r.diagnostics["guard"]
+    assert g["few_points_scans"] + g["bimodal_scans"] == 3
+    # Exact MH from then on: every later move reads every point, no subsampled decision.
+    assert r.subsample_fraction > 0.9
+    paper = smcmc.simulate(smcmc.ScenarioConfig(n_steps=3), seed=5)
+    assert smcmc.track(paper, method="subsampled", seed=0).diagnostics["guard"][
+        "screen_off_fraction"] == 0.0
+
+
+def test_start_at_draws_the_velocity_given_the_position():
+    from smcmc.filters import _motion_matrices
+    from smcmc.kernels.moves import start_at
+
+    model = smcmc.TrackingModel(smcmc.ConstantVelocity(dt=1.0, sigma_x=1.0))
+    a, chol_q, q_prec = _motion_matrices(model, 1.0)
+    prev = np.array([[0.0, 0.0, 1.0, -1.0]])
+    e = np.array([1.5, -0.2])
+    rng = np.random.default_rng(0)
+    xp, x = np.empty(4), np.empty(4)
+    draws = np.empty((20000, 4))
+    for i in range(draws.shape[0]):
+        start_at(prev, a, chol_q, q_prec, e[0], e[1], rng, xp, x)
+        draws[i] = x
+    q = chol_q @ chol_q.T
+    m = a @ prev[0]
+    gain = q[2:, :2] @ np.linalg.inv(q[:2, :2])
+    mean = m[2:] + gain @ (e - m[:2])
+    cov = q[2:, 2:] - gain @ q[:2, 2:]
+    assert np.all(draws[:, :2] == e)
+    # 20000 independent draws: the sample mean's se is sqrt(var / 20000) < 0.006 here.
+    assert np.allclose(draws[:, 2:].mean(axis=0), mean, atol=5 * np.sqrt(cov.diagonal() / 2e4))
+    # A sample variance from n draws has a relative sd of sqrt(2 / n) = 1 %.
+    assert np.allclose(np.cov(draws[:, 2:], rowvar=False), cov, rtol=0.05, atol=0.01)

@@ -36,6 +36,14 @@ def open_unit_float(name: str, value: Any) -> float:
     return x
 
 
+def unit_float(name: str, value: Any) -> float:
+    """Return ``value`` as a float in the closed interval [0, 1]."""
+    x = _as_float(name, value)
+    if not 0.0 <= x <= 1.0:
+        raise ValueError(f"{name} must lie in [0, 1], got {value!r}")
+    return x
+
+
 def greater_than_one(name: str, value: Any) -> float:
     """Return ``value`` as a finite float strictly greater than 1."""
     x = _as_float(name, value)

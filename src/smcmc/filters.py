@@ -18,7 +18,13 @@ from smcmc import _validation as v
 from smcmc import seeds
 from smcmc.kalman import kalman_scan
 from smcmc.kernels.pf import bootstrap_scan
-from smcmc.kernels.screened import ScreenConfig, screened_scan
+from smcmc.kernels.screened import (
+    GUARD_BIMODAL,
+    GUARD_FEW_POINTS,
+    GUARD_STAGE2,
+    ScreenConfig,
+    screened_scan,
+)
 from smcmc.kernels.smcmc import standard_scan, subsampled_scan
 from smcmc.kernels.subsample import BOUND_MODES
 from smcmc.metrics import position_rmse, subsample_fraction
@@ -476,14 +482,16 @@ SUBSAMPLE_DEFAULTS = {"delta": 0.1, "gamma": 1.2, "p": 2.0, "bound": "taylor"}
 #: strata; ``kappa`` re-expands only as a safety net (choices measured in benchmarks/RESULTS.md).
 FAST_DEFAULTS = {
     "delta": 0.1, "gamma": 1.2, "p": 2.0, "order": 2, "delayed": True, "first_batch": 1,
-    "newton": 3, "kappa": 16.0, "rho": 2.0, "settle": False, "strata": True,
+    "newton": 20, "kappa": 16.0, "rho": 2.0, "settle": False, "strata": True, "guard": 0.5,
 }
 #: Defaults of ``method="delayed"`` (exact delayed acceptance on the full data).
-DELAYED_DEFAULTS = {"order": 2, "newton": 3, "kappa": 16.0, "rho": 2.0, "settle": False}
+DELAYED_DEFAULTS = {
+    "order": 2, "newton": 20, "kappa": 16.0, "rho": 2.0, "settle": False, "guard": 0.5,
+}
 VARIANTS = ("fast", "paper")
 _PAPER_ONLY = ("bound",)
 _FAST_ONLY = (
-    "order", "delayed", "first_batch", "newton", "kappa", "rho", "settle", "strata",
+    "order", "delayed", "first_batch", "newton", "kappa", "rho", "settle", "strata", "guard",
 )
 
 
@@ -506,7 +514,8 @@ def _expansion_options(opts: dict, defaults: dict) -> dict:
     kappa = v.nonnegative_float("kappa", opts.pop("kappa", defaults["kappa"]))
     rho = v.nonnegative_float("rho", opts.pop("rho", defaults["rho"]))
     settle = _flag(opts, "settle", defaults["settle"])
-    return {"newton": newton, "kappa": kappa, "rho": rho, "settle": settle}
+    guard = v.unit_float("guard", opts.pop("guard", defaults["guard"]))
+    return {"newton": newton, "kappa": kappa, "rho": rho, "settle": settle, "guard": guard}
 
 
 def _subsampled_options(opts: dict, problem: Problem) -> dict:
@@ -557,20 +566,20 @@ def _run_subsampled(problem: Problem, base, n_iter: int, n_burn: int, opts: dict
         order=opts["order"], delayed=opts["delayed"], subsample=True, delta=opts["delta"],
         gamma=opts["gamma"], p=opts["p"], first_batch=opts["first_batch"],
         newton=opts["newton"], kappa=opts["kappa"], rho=opts["rho"], settle=opts["settle"],
-        strata=opts["strata"], cache=opts["cache"], audit=opts["audit"],
+        strata=opts["strata"], cache=opts["cache"], audit=opts["audit"], guard=opts["guard"],
     )
     return _run_screened(problem, base, n_iter, n_burn, opts, cfg, tick)
 
 
 @register(
     "delayed", _delayed_options,
-    takes=("proposal_cov", "order", "newton", "kappa", "rho", "settle"),
+    takes=("proposal_cov", "order", "newton", "kappa", "rho", "settle", "guard"),
 )
 def _run_delayed(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
     cfg = ScreenConfig(
         order=opts["order"], delayed=True, subsample=False, delta=0.5, gamma=2.0, p=2.0,
         first_batch=1, newton=opts["newton"], kappa=opts["kappa"], rho=opts["rho"],
-        settle=opts["settle"], strata=False, cache=False, audit=False,
+        settle=opts["settle"], strata=False, cache=False, audit=False, guard=opts["guard"],
     )
     return _run_screened(problem, base, n_iter, n_burn, opts, cfg, tick)
 
@@ -590,9 +599,10 @@ def _run_screened(
         )
 
     particles, est, covs, counters = _chain(problem, base, n_iter - n_burn, scan, tick)
-    accepted, sizes, looks, passes, evaluations, expansion_evaluations, expansions, disagree = (
-        counters
-    )
+    (
+        accepted, sizes, looks, passes, evaluations, expansion_evaluations, expansions, disagree,
+        guard_state, window_passes, window_accepts,
+    ) = counters
     passes = passes.sum(axis=0)
     decisions = float(n_iter * problem.n_steps)
     diagnostics: dict[str, Any] = {
@@ -601,6 +611,8 @@ def _run_screened(
         "screen_pass": {
             "joint": float(passes[0] / decisions), "refine": float(passes[1] / decisions)
         },
+        "guard": _guard_summary(guard_state, window_passes, window_accepts),
+        "guard_state": guard_state,
     }
     if cfg.subsample:
         diagnostics.update(subsample_diagnostics(sizes, looks, problem.n_points, n_burn))
@@ -614,6 +626,19 @@ def _run_screened(
         "subsample_fraction": subsample_fraction(sizes, problem.n_points),
         "acceptance": _acceptance(accepted, n_iter),
         "diagnostics": diagnostics,
+    }
+
+
+def _guard_summary(state: np.ndarray, passes: np.ndarray, accepts: np.ndarray) -> dict:
+    """How often the guard switched the screen off, and the second stage's acceptance rate
+    over the checked windows (:mod:`smcmc.kernels.screened`)."""
+    n = max(int(state.size), 1)
+    return {
+        "screen_off_fraction": float(np.count_nonzero(state) / n),
+        "bimodal_scans": int(np.count_nonzero(state == GUARD_BIMODAL)),
+        "few_points_scans": int(np.count_nonzero(state == GUARD_FEW_POINTS)),
+        "stage2_scans": int(np.count_nonzero(state == GUARD_STAGE2)),
+        "stage2_acceptance": float(accepts.sum() / passes.sum()) if passes.sum() else None,
     }
 
 

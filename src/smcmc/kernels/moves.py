@@ -82,3 +82,66 @@ def propose(
     predict(a, xprev, pred)
     affine_noise(x, chol_prop, rng, xs)
     return refine_threshold(x, xs, pred, q_prec, np.log(rng.random()))
+
+
+@njit(cache=True)
+def start_at(
+    prev: np.ndarray, a: np.ndarray, chol_q: np.ndarray, q_prec: np.ndarray, e0: float,
+    e1: float, rng, xprev_out: np.ndarray, x_out: np.ndarray,
+) -> None:
+    """A chain start with position ``e``: ``(x_{k-1}, velocity)`` drawn given the position.
+
+    Under the joint proposal ``q_1`` the stored particle ``j`` and the velocity given the
+    position ``e`` have the exact law ``P(j | e) ∝ N(e; (A x_j)_pos, Q_pp)`` and
+    ``v | j, e ~ N(m_v - L_vv^{-1} L_vp (e - m_pos), L_vv^{-1})`` with ``m = A x_j`` and
+    ``L = Q^{-1}``. A start with a random particle instead keeps an ancestor whose prediction
+    misses ``e`` by the predictive's spread, and with a sharp posterior the joint draws that
+    would replace it are almost never accepted, so the velocity stays biased all scan.
+    """
+    n = prev.shape[0]
+    q00 = chol_q[0, 0] ** 2 + chol_q[0, 1] ** 2 + chol_q[0, 2] ** 2 + chol_q[0, 3] ** 2
+    q01 = (chol_q[0, 0] * chol_q[1, 0] + chol_q[0, 1] * chol_q[1, 1]
+           + chol_q[0, 2] * chol_q[1, 2] + chol_q[0, 3] * chol_q[1, 3])
+    q11 = chol_q[1, 0] ** 2 + chol_q[1, 1] ** 2 + chol_q[1, 2] ** 2 + chol_q[1, 3] ** 2
+    det = q00 * q11 - q01 * q01
+    i00, i01, i11 = q11 / det, -q01 / det, q00 / det
+    logw = np.empty(n)
+    m = np.empty(4)
+    top = -np.inf
+    for j in range(n):
+        predict(a, prev[j], m)
+        d0, d1 = e0 - m[0], e1 - m[1]
+        logw[j] = -0.5 * (i00 * d0 * d0 + 2.0 * i01 * d0 * d1 + i11 * d1 * d1)
+        top = max(top, logw[j])
+    total = 0.0
+    for j in range(n):
+        logw[j] = np.exp(logw[j] - top)
+        total += logw[j]
+    u = rng.random() * total
+    pick = n - 1
+    acc = 0.0
+    for j in range(n):
+        acc += logw[j]
+        if u < acc:
+            pick = j
+            break
+    for r in range(4):
+        xprev_out[r] = prev[pick, r]
+    predict(a, xprev_out, m)
+    # Velocity block of the precision: v | pos ~ N(m_v - L_vv^{-1} L_vp (e - m_p), L_vv^{-1}).
+    l00, l01, l11 = q_prec[2, 2], q_prec[2, 3], q_prec[3, 3]
+    ldet = l00 * l11 - l01 * l01
+    c00, c01, c11 = l11 / ldet, -l01 / ldet, l00 / ldet
+    d0, d1 = e0 - m[0], e1 - m[1]
+    b0 = q_prec[2, 0] * d0 + q_prec[2, 1] * d1
+    b1 = q_prec[3, 0] * d0 + q_prec[3, 1] * d1
+    mv0 = m[2] - (c00 * b0 + c01 * b1)
+    mv1 = m[3] - (c01 * b0 + c11 * b1)
+    s00 = np.sqrt(c00)
+    s10 = c01 / s00
+    s11 = np.sqrt(max(c11 - s10 * s10, 0.0))
+    z0 = rng.standard_normal()
+    z1 = rng.standard_normal()
+    x_out[0], x_out[1] = e0, e1
+    x_out[2] = mv0 + s00 * z0
+    x_out[3] = mv1 + s10 * z0 + s11 * z1

@@ -26,7 +26,7 @@ import math
 import numpy as np
 from numba import njit
 
-from smcmc.kernels.likelihood import quad, target_weight
+from smcmc.kernels.likelihood import quad
 
 #: Columns of the packed point array.
 ZX, ZY, GX, GY, HXX, HXY, HYY, CACHED = range(8)
@@ -48,19 +48,58 @@ def pack_points(zx: np.ndarray, zy: np.ndarray) -> np.ndarray:
     return pts
 
 
+#: Beyond ``t = log(c/a) + q/2 > FAR_WEIGHT`` a point's weight ``w < e^-40 = 4e-18`` and its
+#: share of the log-likelihood above ``log c`` is as small: its rows are stored as zeros without
+#: an ``exp``. The remainder bounds cover the neglected terms many times over
+#: (:data:`ROUNDING_SLACK`).
+FAR_WEIGHT = 40.0
+
+
 @njit(cache=True)
-def expand(pts: np.ndarray, e0: float, e1: float, theta: np.ndarray, sums: np.ndarray) -> None:
+def expand(
+    pts: np.ndarray, e0: float, e1: float, theta: np.ndarray, sums: np.ndarray
+) -> tuple[float, float]:
     """Write every point's gradient and Hessian at ``e`` into ``pts`` and their sums into ``sums``.
 
     ``grad l_i = w_i v_i`` and ``H_i = w_i (1 - w_i) v_i v_i^T - w_i Sigma^{-1}`` with
-    ``v_i = Sigma^{-1}(z_i - e)`` (paper eqs. (gradient) and (Hessian)): one ``exp`` a point.
+    ``v_i = Sigma^{-1}(z_i - e)`` (paper eqs. (gradient) and (Hessian)): one ``exp`` and one
+    ``log1p`` a point near ``e``, nothing for far ones (:data:`FAR_WEIGHT`).
+
+    Returns
+    -------
+    loglik : ``sum_i l_i(e)`` less a constant (``M log c``, or ``M log a`` without clutter), for
+        comparing positions of the same scan (:mod:`smcmc.kernels.mode`).
+    sum_w : ``sum_i w_i``, the expected number of target points.
     """
     p00, p01, p11 = theta[0], theta[1], theta[2]
+    clutter = theta[4] > 0.0
+    offset = theta[5] - theta[3]  # log(c / a)
     s = np.zeros(5)
+    lik = 0.0
+    sw = 0.0
     for i in range(pts.shape[0]):
         dx = pts[i, ZX] - e0
         dy = pts[i, ZY] - e1
-        w = target_weight(quad(dx, dy, p00, p01, p11), theta)
+        q = quad(dx, dy, p00, p01, p11)
+        if clutter:
+            t = offset + 0.5 * q
+            if t > FAR_WEIGHT:
+                for c in range(GX, CACHED):
+                    pts[i, c] = 0.0
+                continue
+            # w = 1 / (1 + e^t) and l_i - log c = log(1 + e^-t), without overflow either way.
+            if t >= 0.0:
+                r = math.exp(-t)
+                w = r / (1.0 + r)
+                lik += math.log1p(r)
+            else:
+                r = math.exp(t)
+                w = 1.0 / (1.0 + r)
+                lik += math.log1p(r) - t
+        else:
+            w = 1.0
+            lik -= 0.5 * q
+        sw += w
         v0 = p00 * dx + p01 * dy
         v1 = p01 * dx + p11 * dy
         u = w * (1.0 - w)
@@ -76,6 +115,7 @@ def expand(pts: np.ndarray, e0: float, e1: float, theta: np.ndarray, sums: np.nd
         s[3] += h01
         s[4] += h11
     sums[:] = s
+    return lik, sw
 
 
 @njit(inline="always")

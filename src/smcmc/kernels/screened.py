@@ -15,13 +15,36 @@ The product of the two stages is the MH acceptance of a kernel that is reversibl
 to the exact posterior for any fixed surrogate. Without ``delayed`` the single stage is the
 paper's Algorithm 3 with the chosen proxy order.
 
-The expansion point ``e`` starts near the mode: damped Newton steps from the predicted mean
-(:func:`_first_expansion`; ``newton = 0`` keeps the predicted mean, as the paper does), and the
-chain starts there. During burn-in ``e`` moves to the chain's state when the second stages have
-drawn ``kappa M`` points since the last expansion and the chain is more than ``rho`` surrogate
-standard deviations away: a safety net for a poor surrogate. With ``settle`` it moves once more,
-to the mean position of burn-in's second half, when burn-in ends. After burn-in it never moves,
-so the kept samples come from one fixed kernel.
+The expansion point ``e`` starts at the mode of the position posterior under the Gaussian
+predictive, found by :func:`~smcmc.kernels.mode.find_mode` (line-searched Newton/EM ascent from
+the predicted mean plus a second ascent from the densest block of points in the predictive's
+gate; ``newton`` caps the steps, ``newton = 0`` keeps the predicted mean, as the paper does), and
+the chain starts there. During burn-in ``e`` moves to the chain's state when the second stages
+have drawn ``kappa M`` points since the last expansion and the chain is more than ``rho``
+surrogate standard deviations away: a safety net for a poor surrogate. With ``settle`` it moves
+once more, to the mean position of burn-in's second half, when burn-in ends. After burn-in it
+never moves, so the kept samples come from one fixed kernel.
+
+The guard (``guard > 0``) keeps the screen to the scans where the quadratic surrogate is fit for
+it. Delayed acceptance is exact for any surrogate, but where the surrogate is lighter-tailed
+than the posterior it mixes badly: the screen rejects moves into the posterior's tails, and a
+chain that gets there stays, since the second stage then rejects every move back (a stall the
+decision audit cannot see: each decision is right for its kernel). The screen is switched off,
+and every later move of the scan is decided by exact MH on the full data (the standard kernel),
+when
+
+* the mode search found a second local maximum within :data:`BIMODAL_GAP` nats of Laplace mass
+  (a quadratic around one mode has no mass at the other), or fewer than
+  :data:`GUARD_MIN_TARGET` expected target points ``sum_i w_i`` at the mode (a posterior far
+  from Gaussian, and one too cheap to need a screen): decided before the first move;
+* the second stage accepted fewer than a fraction ``guard`` of the moves that passed the screen
+  during the first half of burn-in (at least :data:`GUARD_MIN_PASSES` of them): decided once,
+  at mid burn-in.
+
+Either way the decision depends on burn-in only, whose states are discarded, and the kept
+samples come from one fixed kernel, delayed acceptance or MH, each exactly reversible with
+respect to the posterior. The rest of burn-in lets the MH chain move on from where delayed
+acceptance left it.
 
 Strata (``strata``): once the second stages have drawn ``M`` points under the global bound
 ``T``, the points whose own bound over a ball around ``e`` is large are moved to the front and
@@ -39,7 +62,8 @@ import numpy as np
 from numba import njit
 
 from smcmc.kernels.likelihood import log_term, loglik_sum
-from smcmc.kernels.moves import joint_draw, predict, propose
+from smcmc.kernels.mode import find_mode, predictive_moments
+from smcmc.kernels.moves import joint_draw, propose, start_at
 from smcmc.kernels.proxy import (
     CACHED,
     expand,
@@ -63,13 +87,14 @@ class ScreenConfig(NamedTuple):
     gamma: float
     p: float
     first_batch: int
-    newton: int  # Newton steps towards the mode for the first expansion point (0: none)
+    newton: int  # ascent steps towards the mode for the first expansion point (0: none)
     kappa: float  # expansion budget: points read per expansion during burn-in (0: never)
     rho: float  # minimum distance, in surrogate standard deviations, to re-expand
     settle: bool  # re-expand at the mean of burn-in's second half when burn-in ends
     strata: bool  # sum the points with large remainder bounds exactly, subsample the rest
     cache: bool
     audit: bool
+    guard: float  # switch the screen off when its second stage accepts less often (0: never)
 
 
 @njit(inline="always")
@@ -83,78 +108,19 @@ def _far(x0: float, x1: float, e0: float, e1: float, sums: np.ndarray, rho: floa
     return a * h0 * h0 + 2.0 * b * h0 * h1 + c * h1 * h1 > rho * rho
 
 
-@njit(cache=True)
-def _first_expansion(
-    pts: np.ndarray, prev: np.ndarray, a: np.ndarray, chol_q: np.ndarray, theta: np.ndarray,
-    newton: int, sums: np.ndarray, out: np.ndarray,
-) -> int:
-    """Expand near the mode of ``log p(z | x) + log N(Hx; predicted mean, predicted cov)``.
-
-    The predictive is the Gaussian with the moments of ``A x_{k-1} + v`` over the stored
-    particles. From its mean, each damped Newton step uses the sums of an expansion, which are
-    exactly the gradient and Hessian of the log-likelihood there, so the proxies stay exact
-    Taylor expansions at the final point. Stops when a step is below 0.1 surrogate standard
-    deviations, or after ``newton`` steps. Writes the point to ``out``; returns the number of
-    expansions made.
-    """
-    n = prev.shape[0]
-    mean = np.zeros(4)
-    for j in range(n):
-        mean += prev[j]
-    mean /= n
-    pm = np.empty(4)
-    predict(a, mean, pm)
-    # Predicted position covariance: (A C A^T + Q)[:2, :2].
-    cov = np.zeros((2, 2))
-    d = np.empty(4)
-    ad = np.empty(4)
-    for j in range(n):
-        for r in range(4):
-            d[r] = prev[j, r] - mean[r]
-        predict(a, d, ad)
-        for r in range(2):
-            for c in range(2):
-                cov[r, c] += ad[r] * ad[c]
-    for r in range(2):
-        for c in range(2):
-            q = 0.0
-            for t in range(4):
-                q += chol_q[r, t] * chol_q[c, t]
-            cov[r, c] = cov[r, c] / max(n - 1, 1) + q
-    det = cov[0, 0] * cov[1, 1] - cov[0, 1] * cov[1, 0]
-    i00, i01, i11 = cov[1, 1] / det, -cov[0, 1] / det, cov[0, 0] / det
-    max_step = 3.0 * np.sqrt(cov[0, 0] + cov[1, 1])
-    e0, e1 = pm[0], pm[1]
-    expansions = 0
-    for it in range(newton + 1):
-        expand(pts, e0, e1, theta, sums)
-        expansions += 1
-        if it == newton:
-            break
-        g0 = sums[0] - (i00 * (e0 - pm[0]) + i01 * (e1 - pm[1]))
-        g1 = sums[1] - (i01 * (e0 - pm[0]) + i11 * (e1 - pm[1]))
-        h00, h01, h11 = i00 - sums[2], i01 - sums[3], i11 - sums[4]  # minus the Hessian
-        hd = h00 * h11 - h01 * h01
-        if h00 > 0.0 and hd > 0.0:
-            s0 = (h11 * g0 - h01 * g1) / hd
-            s1 = (h00 * g1 - h01 * g0) / hd
-            size2 = h00 * s0 * s0 + 2.0 * h01 * s0 * s1 + h11 * s1 * s1
-        else:
-            # Not concave here: a gradient step scaled by the predictive covariance instead.
-            s0 = cov[0, 0] * g0 + cov[0, 1] * g1
-            s1 = cov[1, 0] * g0 + cov[1, 1] * g1
-            size2 = np.inf
-        length = np.sqrt(s0 * s0 + s1 * s1)
-        if length > max_step:
-            s0 *= max_step / length
-            s1 *= max_step / length
-        if size2 < 0.01:
-            break
-        e0 += s0
-        e1 += s1
-    out[0], out[1] = e0, e1
-    return expansions
-
+#: The Newton decrement below which the mode search stops: about 0.01 posterior sds.
+MODE_TOL = 1e-4
+#: A second local mode within this many nats of Laplace mass (a thousandth of the mode's mass)
+#: makes the posterior bimodal for the guard.
+BIMODAL_GAP = 6.9
+#: The guard judges the second-stage acceptance rate only on at least this many decisions.
+GUARD_MIN_PASSES = 10
+#: Below this many expected target points at the mode (``sum_i w_i``) the posterior is too far
+#: from Gaussian for the quadratic surrogate, and too cheap to need it.
+GUARD_MIN_TARGET = 10.0
+#: ``guard_state``: the screen stayed on; it was off from the start (a second mode, or too few
+#: target points); or it was switched off at mid burn-in (its second stage rejected too often).
+GUARD_NONE, GUARD_BIMODAL, GUARD_FEW_POINTS, GUARD_STAGE2 = 0, 1, 2, 3
 
 #: The strata's per-point bounds hold for moves within this many surrogate sds of ``e``.
 BALL_SDS = 4.0
@@ -255,24 +221,43 @@ def screened_scan(
     xs = np.empty(4)
     pred = np.empty(4)
     work = np.empty(4)
-    exact_stage2 = not cfg.subsample
+    exact_stage2 = not cfg.subsample  # the guard sets it when it switches the screen off
 
     e0 = e1 = 0.0
+    # The screen is on unless the guard finds the surrogate unfit for this scan (module
+    # docstring): a second mode of comparable mass, or a second stage that rejects too often.
+    screen = cfg.delayed
+    guard_state = 0
     if m > 0:
-        nx = _first_expansion(pts, prev, a, chol_q, theta, cfg.newton, sums, work)
-        e0, e1 = work[0], work[1]
-        expansion_evaluations += nx * m
-        expansions += nx
-    joint_draw(prev, a, chol_q, rng, xprev, x, work)
+        pred_moments = np.empty(5)
+        predictive_moments(prev, a, chol_q, pred_moments)
+        mode = np.empty(8)
+        n_passes = find_mode(pts, theta, pred_moments, cfg.newton, MODE_TOL, sums, mode)
+        expansion_evaluations += m * n_passes
+        expansions += n_passes
+        e0, e1 = mode[0], mode[1]
+        if screen and cfg.guard > 0.0:
+            if mode[6] < BIMODAL_GAP:
+                guard_state = GUARD_BIMODAL
+            elif mode[7] < GUARD_MIN_TARGET:
+                guard_state = GUARD_FEW_POINTS
+            if guard_state != GUARD_NONE:
+                screen = False
+                exact_stage2 = True
     if m > 0:
         # Start at the expansion point: where the surrogate is lighter-tailed than the
         # likelihood, delayed acceptance from a far start stalls (the second stage rejects
         # every move towards the mode), although its stationary law is exact.
-        x[0], x[1] = e0, e1
+        start_at(prev, a, chol_q, q_prec, e0, e1, rng, xprev, x)
+    else:
+        joint_draw(prev, a, chol_q, rng, xprev, x, work)
     cur = 0.0
     if exact_stage2:
         cur = loglik_sum(zx, zy, x[0], x[1], theta)
         evaluations += m
+    check_at = n_burn // 2  # the guard looks at the second stages of burn-in's first half
+    window_passes = 0
+    window_accepts = 0
     since = 0
     half = n_burn // 2
     burn_sum0 = burn_sum1 = 0.0
@@ -295,7 +280,7 @@ def screened_scan(
             else:
                 move_coefficients(cfg.order, x[0], x[1], xs[0], xs[1], e0, e1, coef)
                 total = proxy_sum(sums, coef)
-                if cfg.delayed:
+                if screen:
                     passed = total > threshold
                     psi = np.log(rng.random()) / m if passed else 0.0
                     proxy_mean = 0.0
@@ -311,7 +296,7 @@ def screened_scan(
                         prop = loglik_sum(zx, zy, xs[0], xs[1], theta)
                         evaluations += m
                         s = m
-                        acc = (prop - cur - total) / m > psi
+                        acc = prop - cur - total > m * (psi - proxy_mean)
                     else:
                         inside = split and (
                             (x[0] - e0) ** 2 + (x[1] - e1) ** 2 <= ball * ball
@@ -391,6 +376,9 @@ def screened_scan(
                                     cache_gen[perm[t]] = gen
                     sizes[it, move] = s
                     since += s
+                    if screen and passed and it < check_at:
+                        window_passes += 1
+                        window_accepts += acc
             if acc:
                 accepted[move] += 1
                 x[:] = xs
@@ -407,12 +395,21 @@ def screened_scan(
             )
             expansion_evaluations += m
             split = True
+        if it + 1 == check_at and screen and cfg.guard > 0.0 and (
+            window_passes >= GUARD_MIN_PASSES and window_accepts < cfg.guard * window_passes
+        ):
+            screen = False
+            exact_stage2 = True
+            guard_state = GUARD_STAGE2
+            cur = loglik_sum(zx, zy, x[0], x[1], theta)
+            evaluations += m
         if it < n_burn:
             if it >= half:
                 burn_sum0 += x[0]
                 burn_sum1 += x[1]
             if (
-                cfg.kappa > 0.0 and m > 0 and since >= cfg.kappa * m
+                cfg.kappa > 0.0 and m > 0 and (screen or not exact_stage2)
+                and since >= cfg.kappa * m
                 and _far(x[0], x[1], e0, e1, sums, cfg.rho)
             ):
                 e0, e1 = x[0], x[1]
@@ -425,6 +422,6 @@ def screened_scan(
             kept[it - n_burn] = x
     return (
         kept, accepted, sizes, looks, passes, evaluations, expansion_evaluations, expansions,
-        disagreements,
+        disagreements, guard_state, window_passes, window_accepts,
     )
 
