@@ -402,6 +402,7 @@ METHOD_OPTIONS: dict[str, tuple[tuple[str, str], ...]] = {
         ("rho", "rho"),
         ("settle", "settle"),
         ("strata", "strata"),
+        ("guard", "guard"),
     ),
     "delayed": (
         ("proposal_cov", "proposal_var"),
@@ -410,9 +411,11 @@ METHOD_OPTIONS: dict[str, tuple[tuple[str, str], ...]] = {
         ("kappa", "kappa"),
         ("rho", "rho"),
         ("settle", "settle"),
+        ("guard", "guard"),
     ),
     "bootstrap": (("n_particles", "n_particles"),),
     "kalman": (),
+    "laplace": (("newton", "newton"),),
 }
 
 
@@ -501,6 +504,7 @@ def _add_track_arguments(parser: argparse.ArgumentParser) -> None:
 
     from smcmc.filters import FAST_DEFAULTS, SUBSAMPLE_DEFAULTS, VARIANTS
     from smcmc.kernels.subsample import BOUND_MODES
+    from smcmc.laplace import LAPLACE_DEFAULTS
 
     sub = parser.add_argument_group(
         "subsampling (method subsampled; --variant paper is the paper's Algorithm 3)"
@@ -556,7 +560,8 @@ def _add_track_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
     fast = parser.add_argument_group(
-        "fast variant (method subsampled) and delayed acceptance (method delayed)"
+        "fast variant (method subsampled), delayed acceptance (method delayed) and the "
+        "Laplace filter (method laplace: --newton only)"
     )
     fast.add_argument(
         "--order",
@@ -586,7 +591,8 @@ def _add_track_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="K",
         help="Newton steps from the predicted mean to the first expansion point (default: "
-        f"{FAST_DEFAULTS['newton']})",
+        f"{FAST_DEFAULTS['newton']}); for method laplace, the most ascent steps of its mode "
+        f"search per scan (default: {LAPLACE_DEFAULTS['newton']})",
     )
     fast.add_argument(
         "--kappa",
@@ -603,6 +609,16 @@ def _add_track_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="R",
         help="... and only if the chain is R surrogate sds away (default: "
         f"{FAST_DEFAULTS['rho']:g})",
+    )
+    fast.add_argument(
+        "--guard",
+        type=float,
+        default=None,
+        metavar="G",
+        help="switch the screen off for a scan (exact MH from then on) when its second stage "
+        "accepts less than G of the moves that passed it in the first half of burn-in, or the "
+        "posterior looks bimodal or holds few target points; 0 never (default: "
+        f"{FAST_DEFAULTS['guard']:g})",
     )
     fast.add_argument(
         "--settle",

@@ -1,0 +1,100 @@
+"""``method="laplace"``: the iterated Gaussian (Laplace) filter, the cheap baseline.
+
+Per scan the filter predicts its Gaussian through the transition, finds the mode of the
+position's log posterior (the scan's likelihood, paper eq. (genlik), times the Gaussian
+predictive) by line-searched Newton/EM steps, takes the curvature there as the posterior
+precision of the position and carries the velocity along by Gaussian conditioning on the
+prediction (derivation in :mod:`smcmc.kernels.laplace`). A step costs one pass over the ``M_k``
+points, and a scan a few passes, against ``M_k (2N + 1)`` terms for the standard sampler.
+
+Where the posterior is close to Gaussian (many target points, one mode) it is as accurate as
+sampling; it cannot represent a posterior with several modes (a clutter cluster as dense as
+the target, few target points), where it commits to one of them. ``diagnostics["bimodal_scans"]``
+counts the scans where the mode search saw a second local maximum holding more than a
+thousandth of the posterior mass.
+
+Options: ``newton`` (default 20), the most ascent steps from each start of the mode search.
+0 skips the search: the mean stays at the prediction and only the curvature there is used, a
+degenerate filter that ignores where the points are (kept as a control).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from smcmc import _validation as v
+from smcmc.filters import Problem, _reject_unknown, register
+from smcmc.kernels.laplace import (
+    BIMODAL_GAP,
+    INFO_GAP,
+    INFO_TARGET,
+    INFO_UPDATED,
+    LAPLACE_TOL,
+    laplace_scan,
+)
+from smcmc.models import STATE_DIM
+
+#: Defaults of ``method="laplace"``: as many ascent steps as the fast sampler's mode search
+#: (``smcmc.filters.FAST_DEFAULTS["newton"]``); a scan typically stops after 3-6.
+LAPLACE_DEFAULTS = {"newton": 20}
+
+
+def _laplace_options(opts: dict, problem: Problem) -> dict:
+    newton = v.nonnegative_int("newton", opts.pop("newton", LAPLACE_DEFAULTS["newton"]))
+    _reject_unknown(opts)
+    return {"newton": newton}
+
+
+@register("laplace", _laplace_options, takes=("newton",))
+def _run_laplace(
+    problem: Problem, base: np.random.SeedSequence, n_iter: int, n_burn: int, opts: dict,
+    tick: Callable[[int], None],
+) -> dict[str, Any]:
+    """Filter every scan with :func:`smcmc.kernels.laplace.laplace_scan`.
+
+    Deterministic: ``base``, ``n_iter`` and ``n_burn`` are not used. ``evaluations`` counts
+    ``passes x M_k`` (every term of every pass is computed).
+    """
+    t = problem.n_steps
+    theta = problem.model.measurement.kernel_params
+    est = np.empty((t, STATE_DIM))
+    covs = np.empty((t, STATE_DIM, STATE_DIM))
+    passes = np.zeros(t, dtype=np.int64)
+    gaps = np.empty(t)
+    target = np.empty(t)
+    updated = np.zeros(t, dtype=bool)
+    mean = np.array(problem.prior_mean, dtype=np.float64)
+    cov = np.array(problem.prior_cov, dtype=np.float64)
+    for k in range(t):
+        dt = float(problem.dts[k])
+        a = problem.model.motion.transition_matrix(dt)
+        q = problem.model.motion.noise_covariance(dt)
+        mean, cov, passes[k], info = laplace_scan(
+            mean, cov, a, q, problem.zx[k], problem.zy[k], theta, opts["newton"], LAPLACE_TOL
+        )
+        est[k], covs[k] = mean, cov
+        updated[k] = info[INFO_UPDATED] > 0.0
+        gaps[k], target[k] = info[INFO_GAP], info[INFO_TARGET]
+        tick(k + 1)
+    n_points = problem.n_points
+    nonempty = n_points > 0
+    return {
+        "estimates": est,
+        "covariances": covs,
+        "particles": None,
+        "evaluations": int(np.dot(passes, n_points)),
+        "diagnostics": {
+            "passes": int(passes.sum()),
+            "mean_passes": float(passes[nonempty].mean()) if nonempty.any() else 0.0,
+            "passes_per_scan": passes,
+            # Non-empty scans whose curvature was not positive definite: they kept the
+            # prediction, which an empty scan does by design.
+            "kept_prediction": int(np.count_nonzero(nonempty & ~updated)),
+            "bimodal_scans": int(np.count_nonzero(gaps[nonempty] < BIMODAL_GAP)),
+            "gap": gaps,
+            "expected_target_points": target,
+        },
+    }
