@@ -101,3 +101,105 @@ def test_bench_command_bad_input_is_one_line_and_exit_2(tmp_path, argv):
     )
     assert proc.returncode == 2
     assert proc.stderr.startswith("smcmc: error:") and proc.stderr.count("\n") == 1
+
+
+# --- a study's cells side by side (smcmc bench --suite STUDY) ---------------------------------
+
+CELLS_STUDY = """
+name = "cells"
+runs = 2
+methods = ["standard", { method = "subsampled", label = "fast" }, "delayed"]
+
+[base]
+n_steps = 3
+n_iter = 60
+n_burn = 15
+lambda_target = 20.0
+lambda_clutter = 80.0
+
+[[settings]]
+label = "low"
+
+[[settings]]
+label = "decoy"
+cluster_rate = 20.0
+"""
+
+
+@pytest.fixture
+def cells_study(tmp_path):
+    path = tmp_path / "cells.toml"
+    path.write_text(CELLS_STUDY)
+    return path
+
+
+def test_study_suite_runs_the_studys_own_tasks_and_resumes(tmp_path, cells_study):
+    from smcmc.experiments import load_results, load_study, run_study
+
+    study = load_study(cells_study)
+    said = []
+    raw = b.run_study_suite(tmp_path / "bench", study, methods=["fast"], progress=said.append)
+    assert len(raw) == len(said) == 2 * 2 * 2  # cells x seeds x (standard + fast)
+    assert set(raw["method"]) == {"standard", "fast"}
+    assert {"nees_mean", "coverage50", "coverage90", "lost", "seconds"} <= set(raw)
+    # The same numbers as the study's records: same scenarios, same sampler seeds.
+    run_study(study, tmp_path / "study", backend="serial", progress=False)
+    ref = load_results(tmp_path / "study").set_index(["setting", "run", "method"])
+    for _, row in raw.iterrows():
+        rec = ref.loc[(row["setting"], row["run"], row["method"])]
+        for col in ("mean_rmse", "nees_mean", "coverage90", "likelihood_evaluations"):
+            assert row[col] == rec[col], col
+    again = []
+    raw2 = b.run_study_suite(tmp_path / "bench", study, methods=["fast"], progress=again.append)
+    assert again == []
+    pd.testing.assert_frame_equal(raw, raw2, check_dtype=False)
+    # More methods and cells are added to the same folder; other parameters are refused.
+    more = b.run_study_suite(tmp_path / "bench", study, cells=["decoy"], progress=again.append)
+    assert len(again) == 2 and set(more["method"]) == {"standard", "fast", "delayed"}
+    changed = load_study(cells_study).quick_preset()
+    with pytest.raises(ValueError, match="quick preset"):
+        b.run_study_suite(tmp_path / "bench", changed)
+    with pytest.raises(ValueError, match="cells: unknown 'nope'"):
+        b.run_study_suite(tmp_path / "bench", study, cells=["nope"])
+    with pytest.raises(ValueError, match="configs: unknown 'paper'"):
+        b.run_study_suite(tmp_path / "bench", study, methods=["paper"])
+    with pytest.raises(ValueError, match="suite 'cells'"):
+        b.run_suite(tmp_path / "bench", totals=[100], n_seeds=1, configs=b.CONFIGS[:1])
+
+
+def test_bench_study_suite_command_prints_the_table(tmp_path, cells_study, capsys):
+    out = tmp_path / "res"
+    code = main(["bench", "--suite", str(cells_study), "--seeds", "1", "--cells", "decoy",
+                 "--configs", "fast", "--out", str(out), "--no-progress"])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "machine:" in text and "ΔRMSE vs standard %" in text and "cov90" in text
+    lines = [line for line in text.splitlines() if line.startswith("decoy")]
+    assert [line.split()[1] for line in lines] == ["standard", "fast"]
+    for f in ("raw.csv", "summary.csv", "params.json"):
+        assert (out / f).stat().st_size > 0
+
+
+def test_bench_regimes_suite_reads_the_built_in_study():
+    from smcmc.experiments import load_study
+
+    study = load_study("regimes")
+    assert "paper" in [s.label for s in study.resolve()]
+    proc = subprocess.run(
+        [sys.executable, "-m", "smcmc", "bench", "--suite", "regimes", "--cells", "nope",
+         "--no-progress"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert "cells: unknown 'nope'" in proc.stderr and "target=2" in proc.stderr
+
+
+@pytest.mark.parametrize("argv", [["--totals", "100"], ["--n-steps", "3"],
+                                  ["--audit-seeds", "1"]])
+def test_main_suite_flags_are_refused_for_a_study_suite(tmp_path, cells_study, argv):
+    proc = subprocess.run(
+        [sys.executable, "-m", "smcmc", "bench", "--suite", str(cells_study), "--out",
+         str(tmp_path), "--no-progress", *argv],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 2 and proc.stderr.startswith("smcmc: error: " + argv[0])

@@ -9,19 +9,23 @@ exactly, because every task's randomness comes from its own seed path.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import os
 import re
+import shutil
 import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 from matplotlib.text import Text
 
+from smcmc import ScenarioConfig, filters, simulate, track
 from smcmc.experiments import (
     QUICK_LABEL,
     builtin_studies,
@@ -33,8 +37,11 @@ from smcmc.experiments import (
     write_report,
 )
 from smcmc.experiments.plots import study_figure
+from smcmc.experiments.runner import tasks_of
 from smcmc.experiments.store import TASKS_DIR, read_study_json
-from smcmc.experiments.tasks import sampler_seed, scenario_seed
+from smcmc.experiments.summary import summary_table, sweep_rows
+from smcmc.experiments.tasks import run_task, sampler_seed, scenario_seed
+from smcmc.metrics import lost_track, nees
 
 TINY = """
 name = "tiny"
@@ -430,3 +437,222 @@ def test_module_entry_point_prints_one_line_error_and_exits_2():
     assert proc.returncode == 2
     assert proc.stderr.startswith("smcmc: error: unknown study 'nonesuch'")
     assert proc.stderr.count("\n") == 1
+
+
+# --- the regime sweep, restricted and optional methods, the [quick] table ---------------------
+
+REGIMES_TOML = (
+    Path(__file__).parents[1] / "src" / "smcmc" / "experiments" / "studies" / "regimes.toml"
+)
+
+
+def test_regimes_study_cells():
+    study = load_study("regimes")
+    assert study.runs >= 20 and study.reference == "standard"
+    cells = {s.label: s for s in study.resolve()}
+    assert len(cells) == 18
+    base = cells["paper"]
+    sc = base.scenario
+    assert (sc["lambda_target"], sc["lambda_clutter"], sc["sigma_x"], sc["n_steps"]) == (
+        500.0, 2000.0, 0.5, 20,
+    )
+    assert sc["meas_cov"] == [[1.0, 0.0], [0.0, 1.0]] and (base.n_iter, base.n_burn) == (500, 125)
+
+    def changed(label):
+        s = cells[label]
+        diff = {k: v for k, v in s.scenario.items() if base.scenario.get(k) != v}
+        if (s.n_iter, s.n_burn) != (base.n_iter, base.n_burn):
+            diff.update(n_iter=s.n_iter, n_burn=s.n_burn)
+        return diff
+
+    for lam in (2, 5, 20, 100, 2000, 10000):
+        assert changed(f"target={lam}") == {"lambda_target": float(lam)}
+    for c in (1, 100, 400):
+        d = changed(f"ratio={c}:1")
+        lt = d.get("lambda_target", 500.0)
+        lc = d.get("lambda_clutter", 2000.0)
+        assert lt + lc == pytest.approx(2500.0) and lc / lt == pytest.approx(c)
+    for var in (0.25, 4.0):
+        assert changed(f"noise={var:g}") == {"meas_cov": [[var, 0.0], [0.0, var]]}
+    for sx in (0.1, 1.0, 2.0):
+        assert changed(f"sigma_x={sx:g}") == {"sigma_x": sx}
+    assert changed("N=200") == {"n_iter": 200, "n_burn": 50}
+    assert changed("N=2000") == {"n_iter": 2000, "n_burn": 500}
+    cluster = changed("cluster")
+    assert cluster["cluster_rate"] == 100.0 and cluster["cluster_offset"] == 3.0
+
+    labels = [m.label for m in study.methods]
+    want = ["standard", "fast", "delayed", "paper"]
+    if "laplace" in filters.methods():
+        want.append("laplace")
+    else:
+        assert study.omitted == ("laplace",)
+    assert labels == [*want, "bootstrap"]
+    assert cells["paper"].options["paper"]["variant"] == "paper"
+    assert "variant" not in cells["paper"].options["fast"]
+    # The reference posterior only where it is affordable: target rates of 20 and less.
+    with_pf = [s.label for s in cells.values() if "bootstrap" in s.options]
+    assert with_pf == [s for s in cells if cells[s].scenario["lambda_target"] <= 20.0]
+    assert all(cells[s].options["bootstrap"] == {"n_particles": 20000} for s in with_pf)
+
+
+def test_regimes_quick_preset_keeps_indices_and_seeds():
+    study = load_study("regimes")
+    quick = study.quick_preset()
+    full = {s.label: s.index for s in study.resolve()}
+    kept = quick.resolve()
+    assert quick.quick and quick.runs == 2 and 0 < len(kept) < len(full)
+    for s in kept:
+        assert s.index == full[s.label]  # so its scenarios are the full study's
+        assert (s.n_iter, s.scenario["n_steps"]) == (100, 5)
+        if "bootstrap" in s.options:
+            assert s.options["bootstrap"] == {"n_particles": 2000}
+    grid = tasks_of(quick)
+    assert len(grid) == quick.runs * sum(len(s.options) for s in kept)
+
+
+def test_regimes_without_the_optional_method_loads():
+    text = REGIMES_TOML.read_text()
+    lines = [line for line in text.splitlines() if 'method = "laplace"' not in line]
+    assert len(lines) == len(text.splitlines()) - 1
+    study = parse_study("\n".join(lines), source="regimes-no-laplace")
+    assert "laplace" not in [m.label for m in study.methods] and study.omitted == ()
+    # An optional method this installation lacks is left out and named; a required one is an
+    # error naming it.
+    optional = text.replace('method = "laplace"', 'method = "nonesuch"')
+    assert parse_study(optional).omitted == ("nonesuch",)
+    with pytest.raises(ValueError, match=r"methods\[4\].method"):
+        parse_study(optional.replace(", optional = true", ""))
+
+
+RESTRICTED = TINY.replace(
+    'methods = ["standard", "subsampled"]',
+    'methods = ["standard", { method = "bootstrap", settings = ["low"], '
+    "options = { n_particles = 200 } }]",
+).replace("delta = 0.1\n", "")
+
+
+@pytest.mark.parametrize(
+    ("edit", "needle"),
+    [
+        (lambda t: t.replace('settings = ["low"]', 'settings = ["nope"]'), "methods[1].settings"),
+        (lambda t: t.replace('settings = ["low"]', "settings = []"), "methods[1].settings"),
+        (lambda t: t.replace('"standard", {', '{ method = "standard", settings = ["low"] }, {'),
+         "methods[0].settings"),
+        (lambda t: t.replace("settings = [", "optional = 1, settings = ["), "methods[1].optional"),
+        (lambda t: t + '\n[quick]\nsettings = ["nope"]\n', "quick.settings"),
+        (lambda t: t + "\n[quick]\nruns = 0\n", "quick.runs"),
+        (lambda t: t + "\n[quick]\nn_particles = 10\n", "quick.n_particles"),
+        (lambda t: t + "\n[quick]\nbogus = 1\n", "quick.bogus"),
+        (lambda t: t.replace("n_burn = 15", "n_burn = 15\ncluster_rate = -1.0"),
+         "cluster_rate"),
+        (lambda t: t.replace("n_burn = 15", 'n_burn = 15\ncluster_angle = "north"'),
+         "base.cluster_angle"),
+    ],
+)
+def test_restricted_and_quick_schema_errors(tmp_path, edit, needle):
+    path = tmp_path / "broken.toml"
+    path.write_text(edit(RESTRICTED))
+    with pytest.raises(ValueError) as excinfo:
+        load_study(path)
+    msg = one_line_error(excinfo)
+    assert str(path) in msg and needle in msg
+
+
+@pytest.fixture(scope="module")
+def restricted_results(tmp_path_factory):
+    study = parse_study(RESTRICTED, source="restricted")
+    out = tmp_path_factory.mktemp("restricted")
+    summary = run_study(study, out, backend="serial", progress=False)
+    assert summary.total == 2 * (2 + 1)  # standard on both settings, bootstrap on "low"
+    return study, out
+
+
+def test_task_record_carries_the_calibration_metrics(restricted_results):
+    study, out = restricted_results
+    df = load_results(out)
+    assert set(df.loc[df["setting"] == "high:4", "method"]) == {"standard"}
+    for col in ("nees_mean", "coverage50", "coverage90"):
+        assert df[col].notna().all()
+    assert df["lost"].dtype == bool
+    assert df["coverage50"].between(0, 1).all() and df["coverage90"].between(0, 1).all()
+    # The record's numbers are those of the metric functions on the same run.
+    task = next(t for t in tasks_of(study) if t.method_label == "standard")
+    record = run_task(task)
+    scenario = simulate(ScenarioConfig.from_dict(task.scenario), seed=scenario_seed(0, 0, 0))
+    res = track(scenario, method="standard", seed=sampler_seed(0, 0, 0, "standard"),
+                n_iter=task.n_iter, n_burn=task.n_burn, **task.options)
+    np.testing.assert_array_equal(record["nees"], nees(res.estimates, res.covariances,
+                                                       scenario.truth))
+    assert record["nees_mean"] == pytest.approx(np.mean(record["nees"]))
+    assert record["lost"] == lost_track(res.estimates, scenario.truth, scenario.model.measurement
+                                        .meas_cov)
+    row = df[(df["setting_index"] == 0) & (df["run"] == 0) & (df["method"] == "standard")]
+    assert row["nees_mean"].iloc[0] == record["nees_mean"]
+
+
+def test_report_has_the_calibration_table(restricted_results):
+    _, out = restricted_results
+    text = write_report(out).read_text()
+    assert "Finished tasks: 6 of 6" in text and "## Calibration and robustness" in text
+    assert "| ΔRMSE vs standard % |" in text.replace("| setting | method | runs | RMSE ", "| ")
+    assert "| low | bootstrap | 2 |" in text and "| high:4 | bootstrap" not in text
+    assert "settings low only" in text
+
+
+def test_old_task_records_without_calibration_still_load_and_report(restricted_results, tmp_path):
+    """Result folders written before the calibration metrics: their columns show as missing."""
+    _, src = restricted_results
+    out = tmp_path / "old"
+    shutil.copytree(src, out)
+    for p in (out / TASKS_DIR).glob("*.parquet"):
+        frame = pd.read_parquet(p)
+        frame.drop(columns=["nees", "nees_mean", "coverage50", "coverage90", "lost"]).to_parquet(p)
+    df = load_results(out)
+    assert "nees_mean" not in df
+    table = summary_table(df, ["standard", "bootstrap"], "standard")
+    assert table["rmse"].notna().all()
+    for col in ("nees", "coverage50", "coverage90", "lost_rate"):
+        assert table[col].isna().all()
+    assert table.loc[table["method"] == "bootstrap", "rmse_diff_pct"].notna().all()
+    _, rows = sweep_rows(table, "standard")
+    assert all(r[5:9] == ["—"] * 4 for r in rows)
+    assert "| low | standard | 2 |" in write_report(out).read_text()
+
+
+def test_summary_paired_and_calibration_columns():
+    rows = []
+    for run, (r_std, r_new, lost, e) in enumerate(
+        [(0.10, 0.11, False, 4.0), (0.20, 0.19, False, 5.0), (0.30, 0.36, True, 9.0)]
+    ):
+        for m, rmse, t in (("standard", r_std, 1.0), ("new", r_new, 0.1 * (run + 1))):
+            rows.append({
+                "setting_index": 0, "setting": "a", "run": run, "method": m,
+                "mean_rmse": rmse, "subsample_fraction": 1.0, "likelihood_evaluations": 10,
+                "seconds": t, "nees_mean": e if m == "new" else 4.0,
+                "coverage50": 0.5, "coverage90": 0.9, "lost": lost and m == "new",
+            })
+    table = summary_table(pd.DataFrame(rows), ["standard", "new"], "standard")
+    new = table.set_index("method").loc["new"]
+    d = np.array([0.01, -0.01, 0.06])
+    assert new["rmse_diff_pct"] == pytest.approx(100 * d.mean() / 0.2)
+    assert new["rmse_diff_pct_se"] == pytest.approx(100 * d.std(ddof=1) / np.sqrt(3) / 0.2)
+    assert new["lost_rate"] == pytest.approx(1 / 3)
+    assert new["lost_rate_se"] == pytest.approx(np.sqrt(1 / 3 * 2 / 3 / 3))
+    assert new["nees"] == pytest.approx(6.0) and new["time_ratio_median"] == pytest.approx(0.2)
+    ref = table.set_index("method").loc["standard"]
+    assert np.isnan(ref["rmse_diff_pct"]) and ref["lost_rate"] == 0.0
+    head, cells = sweep_rows(table, "standard")
+    assert head[4] == "ΔRMSE vs standard %" and cells[1][5] == "1/3"
+    assert cells[0][4] == "(reference)" and cells[1][4].startswith("+10.0 ±")
+
+
+def test_paper_studies_keep_the_hashes_of_their_stored_results():
+    """Adding the cluster fields, restricted methods and [quick] changed no parameter set, so
+    the result folders under benchmarks/results/studies stay resumable."""
+    root = Path(__file__).parents[1] / "benchmarks" / "results" / "studies"
+    for name in ("measurements", "ratio", "covariance"):
+        path = root / name / "study.json"
+        if not path.is_file():
+            pytest.skip(f"no stored results of {name}")
+        assert load_study(name).hash == json.loads(path.read_text())["hash"]

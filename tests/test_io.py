@@ -310,3 +310,24 @@ def test_load_scenario_errors(tmp_path):
     write_scans(plain, [np.zeros((2, 2))])
     with pytest.raises(ValueError, match="not a scenario archive"):
         load_scenario(plain)
+
+
+def test_scenario_with_a_cluster_round_trips_and_old_archives_load(tmp_path):
+    import json
+
+    cfg = ScenarioConfig(n_steps=3, lambda_target=10.0, lambda_clutter=20.0, cluster_rate=15.0,
+                         cluster_offset=4.0, cluster_angle=2.0)
+    s = simulate(cfg, seed=8)
+    path = tmp_path / "cluster.npz"
+    save_scenario(path, s)
+    got = load_scenario(path)
+    _assert_same_full_scenario(got, s)
+    assert got.config.cluster_rate == 15.0 and got.config.cluster_angle == 2.0
+    # An archive without a cluster stores the config as archives did before the cluster
+    # fields existed, and such an archive loads with the cluster off.
+    plain = tmp_path / "plain.npz"
+    save_scenario(plain, simulate(ScenarioConfig(n_steps=2), seed=1))
+    with np.load(plain) as f:
+        stored = json.loads(str(f["config"]))
+    assert not any(k.startswith("cluster") for k in stored)
+    assert load_scenario(plain).config.cluster_rate == 0.0

@@ -274,3 +274,142 @@ def test_from_dict_rejects_unknown_keys():
 def test_from_dict_validates_values():
     with pytest.raises(ValueError, match="sigma_x"):
         ScenarioConfig.from_dict({"sigma_x": -2.0})
+
+
+# --- a clutter cluster near the track ----------------------------------------------------------
+
+#: SHA-256 of the scans, truth and target counts of two scenarios, recorded with the simulator
+#: as it was before the cluster existed: switching the cluster off must give these bit for bit.
+FINGERPRINTS = {
+    (4, 30.0, 120.0, 3): "17750540da090691dad8cf41864ade61769a8ab47a4119e3ae8d34f5722486e3",
+    (3, 500.0, 2000.0, 11): "967df5e8c5bebf7837e39aef7e4f087b9b32850fc19983e432b072245b020403",
+}
+
+
+def _fingerprint(s) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for scan in s.scans:
+        h.update(np.ascontiguousarray(scan).tobytes())
+    h.update(s.truth.tobytes())
+    h.update(s.n_target.tobytes())
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize("key", sorted(FINGERPRINTS))
+def test_cluster_off_draws_the_same_numbers_as_before(key):
+    n_steps, lam_x, lam_c, seed = key
+    cfg = ScenarioConfig(n_steps=n_steps, lambda_target=lam_x, lambda_clutter=lam_c)
+    assert _fingerprint(simulate(cfg, seed=seed)) == FINGERPRINTS[key]
+    # The other cluster fields do nothing while the rate is 0.
+    off = cfg.replace(cluster_rate=0.0, cluster_offset=9.0, cluster_sd=2.0, cluster_angle=1.0)
+    assert _fingerprint(simulate(off, seed=seed)) == FINGERPRINTS[key]
+
+
+def _sorted_rows(a: np.ndarray) -> np.ndarray:
+    return a[np.lexsort((a[:, 1], a[:, 0]))]
+
+
+def test_cluster_only_adds_points():
+    """Its own seed streams: the truth and every target and clutter point stay the same."""
+    cfg = ScenarioConfig(n_steps=4, lambda_target=30.0, lambda_clutter=60.0)
+    off = simulate(cfg, seed=5)
+    on = simulate(cfg.replace(cluster_rate=40.0), seed=5)
+    np.testing.assert_array_equal(on.truth, off.truth)
+    np.testing.assert_array_equal(on.n_target, off.n_target)
+    for a, b in zip(off.scans, on.scans, strict=True):
+        assert b.shape[0] > a.shape[0]
+        rows_b = {tuple(r) for r in b}
+        assert all(tuple(r) in rows_b for r in a)
+
+
+def test_cluster_points_lie_where_the_config_puts_them():
+    """No uniform clutter and a tight blob 8 Mahalanobis units away, so every non-target point
+    is a cluster point, and it is told apart from the target's by its distance to the centre
+    (a target point would need a 6-sd excursion, probability ~1e-9)."""
+    sigma = np.array([[2.0, 0.6], [0.6, 0.5]])
+    rate, offset, sd, angle = 300.0, 8.0, 0.3, math.pi / 3
+    cfg = ScenarioConfig(
+        n_steps=10, lambda_target=20.0, lambda_clutter=0.0, meas_cov=sigma, cluster_rate=rate,
+        cluster_offset=offset, cluster_sd=sd, cluster_angle=angle,
+    )
+    s = simulate(cfg, seed=21)
+    chol = np.linalg.cholesky(sigma)
+    shift = offset * chol @ np.array([math.cos(angle), math.sin(angle)])
+    white = []
+    for k, scan in enumerate(s.scans):
+        # Whitened coordinates: a cluster point is N(0, I) there.
+        w = np.linalg.solve(chol, (scan - s.truth[k, :2] - shift).T).T / sd
+        near = np.sum(w**2, axis=1) < 100.0  # 10 sds: every cluster point, no target point
+        assert near.sum() == s.n_points[k] - s.n_target[k]
+        white.append(w[near])
+    w = np.concatenate(white)
+    n = w.shape[0]
+    # Poisson count over 10 scans: mean 10 rate, sd sqrt(10 rate).
+    assert abs(n - 10 * rate) <= Z * math.sqrt(10 * rate)
+    # Standard normal points: the mean has sd 1/sqrt(n), a sample variance sqrt(2/n).
+    np.testing.assert_allclose(w.mean(axis=0), 0.0, atol=Z / math.sqrt(n))
+    np.testing.assert_allclose(np.cov(w.T), np.eye(2), atol=Z * math.sqrt(2.0 / n))
+
+
+def test_drawn_cluster_direction_is_fixed_per_scenario():
+    cfg = ScenarioConfig(n_steps=6, lambda_target=5.0, lambda_clutter=0.0, cluster_rate=400.0)
+    directions = []
+    for seed in (1, 2):
+        s = simulate(cfg, seed=seed)
+        means = []
+        for k, scan in enumerate(s.scans):
+            rel = scan - s.truth[k, :2]
+            far = np.linalg.norm(rel, axis=1) > 1.5  # the blob is at distance 3 +- 1 (sd)
+            means.append(rel[far].mean(axis=0))
+        means = np.array(means)
+        # The blob follows the target: the same offset at every scan. The mean of ~400 unit-sd
+        # points has sd 0.05 per coordinate; the cut at 1.5 (blob points it drops, ~1.5 target
+        # points a scan it keeps) moves it by less than 0.05; 0.3 is Z sds of a difference
+        # of two means plus that.
+        np.testing.assert_allclose(means, np.broadcast_to(means.mean(axis=0), means.shape),
+                                   atol=0.3)
+        assert np.linalg.norm(means.mean(axis=0)) == pytest.approx(3.0, abs=0.3)
+        directions.append(means.mean(axis=0))
+        assert _fingerprint(simulate(cfg, seed=seed)) == _fingerprint(s)
+    assert np.linalg.norm(directions[0] - directions[1]) > 0.5  # another seed, another angle
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("cluster_rate", -1.0),
+        ("cluster_rate", math.nan),
+        ("cluster_rate", "many"),
+        ("cluster_offset", -0.5),
+        ("cluster_offset", math.inf),
+        ("cluster_sd", 0.0),
+        ("cluster_sd", -1.0),
+        ("cluster_angle", math.inf),
+        ("cluster_angle", [0.0, 1.0]),
+    ],
+)
+def test_bad_cluster_field_is_named(field, value):
+    with pytest.raises(ValueError, match=field):
+        ScenarioConfig(cluster_rate=1.0).replace(**{field: value})
+    d = ScenarioConfig().to_dict()
+    d[field] = value
+    with pytest.raises(ValueError, match=field):
+        ScenarioConfig.from_dict(d)
+
+
+def test_cluster_fields_in_to_dict_only_when_used():
+    """Left out while all hold their defaults: every dict (and study hash) of a scenario
+    without a cluster is what it was before the fields existed."""
+    assert not any(k.startswith("cluster") for k in ScenarioConfig().to_dict())
+    cfg = ScenarioConfig(cluster_rate=50.0, cluster_angle=0.25)
+    d = json.loads(json.dumps(cfg.to_dict()))
+    assert {k: d[k] for k in d if k.startswith("cluster")} == {
+        "cluster_rate": 50.0, "cluster_offset": 3.0, "cluster_sd": 1.0, "cluster_angle": 0.25,
+    }
+    back = ScenarioConfig.from_dict(d)
+    assert back == cfg and back.cluster_angle == 0.25
+    assert back != ScenarioConfig(cluster_rate=50.0)
+    # The tracker's model does not know about the cluster.
+    assert cfg.model.measurement.lambda_clutter == ScenarioConfig().lambda_clutter

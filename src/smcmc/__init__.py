@@ -9,7 +9,7 @@ Public API::
 
 from smcmc.filters import TrackResult, methods, track
 from smcmc.io import ScanData, load_scenario, read_scans, save_scenario, write_scans
-from smcmc.metrics import position_rmse, subsample_fraction
+from smcmc.metrics import lost_track, nees, position_coverage, position_rmse, subsample_fraction
 from smcmc.models import ConstantVelocity, PoissonClutterLikelihood, TrackingModel
 from smcmc.scenario import Scenario, ScenarioConfig, simulate
 
@@ -22,7 +22,10 @@ __all__ = [
     "TrackResult",
     "TrackingModel",
     "load_scenario",
+    "lost_track",
     "methods",
+    "nees",
+    "position_coverage",
     "position_rmse",
     "read_scans",
     "save_scenario",

@@ -9,6 +9,11 @@ the same folder skips the rows already there.
 Timing is wall time of :func:`smcmc.track` (compiled kernels loaded before anything is timed).
 The audit of the subsampled decisions needs a full-data pass per decision, so it runs in a
 second, untimed call on the first ``audit_seeds`` seeds.
+
+:func:`run_study_suite` runs the cells of a study (``smcmc bench --suite regimes``) the same
+way: the study's own tasks (same scenarios, same sampler seeds, same records as
+``smcmc experiment``), but one after the other in this process, every method of a scenario
+back to back, so that its time ratios are measured side by side.
 """
 
 from __future__ import annotations
@@ -41,6 +46,8 @@ DEFAULT_SEEDS = 20
 #: A configuration counts only if its mean RMSE is within this fraction of the standard's.
 RMSE_TOLERANCE = 0.05
 REFERENCE = "standard"
+#: Name of the suite of :data:`CONFIGS` over :data:`DEFAULT_TOTALS` (``smcmc bench``'s default).
+MAIN_SUITE = "main"
 
 
 @dataclass(frozen=True)
@@ -267,9 +274,17 @@ def _definition(cfg: BenchConfig) -> dict[str, Any]:
 def _check_params(out: Path, seed: int, n_steps: int, configs: Sequence[BenchConfig]) -> None:
     """Refuse a folder whose rows were computed with other settings; record ours."""
     path = out / "params.json"
-    mine = {"seed": seed, "n_steps": n_steps, "configs": {c.name: _definition(c) for c in configs}}
+    mine = {
+        "suite": MAIN_SUITE, "seed": seed, "n_steps": n_steps,
+        "configs": {c.name: _definition(c) for c in configs},
+    }
     if path.exists():
         old = json.loads(path.read_text())
+        if old.get("suite", MAIN_SUITE) != MAIN_SUITE:
+            raise ValueError(
+                f"{out} holds a run of suite {old['suite']!r}, not {MAIN_SUITE!r}: "
+                "use another folder"
+            )
         for key in ("seed", "n_steps"):
             if old.get(key) != mine[key]:
                 raise ValueError(
@@ -365,4 +380,160 @@ def format_table(summary: pd.DataFrame, info: dict[str, Any] | None = None) -> s
             f"{r['evaluations_per_scan']:>11.4g} {r['D']:>7.4f} "
             f"{r['rmse']:>8.4f}±{r['rmse_se']:.4f} {rel:>15} {audit:>7} {ratio:>7}"
         )
+    return "\n".join(lines)
+
+
+# --- a study's cells, side by side ------------------------------------------------------------
+
+#: Columns of a study task record that are not per-run scalars (per-scan arrays, options, the
+#: hash of the whole study): left out of ``raw.csv``.
+_NON_SCALAR = (
+    "study_hash", "est_x", "est_y", "truth_x", "truth_y", "rmse", "n_points", "nees", "options",
+)
+
+
+def run_study_suite(
+    out_dir: str | os.PathLike,
+    study,
+    cells: Sequence[str] | None = None,
+    methods: Sequence[str] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> pd.DataFrame:
+    """Run (or resume) the cells of a study side by side into ``out_dir/raw.csv``.
+
+    Every task is the study's own (:func:`smcmc.experiments.runner.tasks_of`): the same
+    scenario and sampler seeds as ``smcmc experiment``, and the record of
+    :func:`smcmc.experiments.tasks.run_task`, so the numbers other than ``seconds`` are the
+    study's. Tasks run one after the other in this process, in (cell, run, method) order, so
+    that the methods of one scenario are timed back to back (compilation is excluded: each
+    method is warmed up before its first timed run).
+
+    Parameters
+    ----------
+    out_dir : str or path
+        Folder of ``raw.csv`` (one row per finished task, written as it goes, atomically) and
+        ``params.json``. Rows already there are kept, not recomputed; a folder whose rows
+        were computed with another definition of a (cell, method) is refused.
+    study : Study
+        The study (its ``runs`` are the seeds; apply ``quick_preset`` or ``replace(runs=...)``
+        before).
+    cells : sequence of str, optional
+        Setting labels to run (default: all of the study's).
+    methods : sequence of str, optional
+        Method labels to run (default: all); the study's reference is always added.
+    progress : callable, optional
+        Called with one line per finished task.
+
+    Returns
+    -------
+    DataFrame
+        The raw rows of the cells and methods asked for (also those of earlier calls).
+    """
+    from smcmc.experiments.runner import tasks_of
+    from smcmc.experiments.tasks import run_task
+
+    resolved = study.resolve()
+    all_cells = [s.label for s in resolved]
+    all_methods = [m.label for m in study.methods]
+    cells = list(all_cells if cells is None else cells)
+    methods = list(all_methods if methods is None else methods)
+    for name, asked, known in (("cells", cells, all_cells), ("configs", methods, all_methods)):
+        unknown = [x for x in asked if x not in known]
+        if unknown or not asked:
+            raise ValueError(
+                f"{name}: {'unknown ' + repr(unknown[0]) if unknown else 'none given'} "
+                f"(study {study.name!r} has: {', '.join(known)})"
+            )
+    if study.reference not in methods:
+        methods.insert(0, study.reference)
+    tasks = [
+        t for t in tasks_of(study) if t.setting_label in cells and t.method_label in methods
+    ]
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    _check_study_params(out, study, tasks)
+    path = out / "raw.csv"
+    # Labels stay strings ("250", "1e3" and "4:1" are labels, not numbers).
+    labels = {"setting": str, "method": str}
+    rows = pd.read_csv(path, dtype=labels).to_dict("records") if path.exists() else []
+    done = {(r["setting"], r["method"], int(r["run"])) for r in rows}
+    say = progress or (lambda s: None)
+    info = machine()
+    for t in tasks:
+        if (t.setting_label, t.method_label, t.run) in done:
+            continue
+        record = run_task(t)
+        row = {k: val for k, val in record.items() if k not in _NON_SCALAR}
+        row.update({f"machine_{k}": val for k, val in info.items()})
+        rows.append(row)
+        _write_csv(pd.DataFrame(rows), path)
+        say(
+            f"{t.setting_label} {t.method_label} seed={t.run}: {row['seconds']:.3f} s, "
+            f"RMSE {row['mean_rmse']:.4f}, NEES {row['nees_mean']:.2f}"
+        )
+    # Read back what was written, so that a fresh and a resumed call return the same types.
+    raw = pd.read_csv(path, dtype=labels)
+    keep = raw["setting"].isin(cells) & raw["method"].isin(methods)
+    return raw[keep & (raw["run"] < study.runs)].reset_index(drop=True)
+
+
+def _task_definition(task) -> dict[str, Any]:
+    return to_jsonable({
+        "seed": task.seed, "setting_index": task.setting_index, "method": task.method,
+        "scenario": task.scenario, "n_iter": task.n_iter, "n_burn": task.n_burn,
+        "options": task.options,
+    })
+
+
+def _check_study_params(out: Path, study, tasks) -> None:
+    """Refuse a folder of another suite, or whose (cell, method) rows had other parameters."""
+    path = out / "params.json"
+    mine = {f"{t.setting_label}/{t.method_label}": _task_definition(t) for t in tasks}
+    old_tasks: dict[str, Any] = {}
+    if path.exists():
+        old = json.loads(path.read_text())
+        if old.get("suite", MAIN_SUITE) != study.name:
+            raise ValueError(
+                f"{out} holds a run of suite {old.get('suite', MAIN_SUITE)!r}, not "
+                f"{study.name!r}: use another folder"
+            )
+        old_tasks = old.get("tasks", {})
+        for key, d in mine.items():
+            if key in old_tasks and old_tasks[key] != d:
+                what = "the quick preset's" if study.quick else "the study's"
+                raise ValueError(
+                    f"{out} holds cell/method {key!r} computed with other parameters than "
+                    f"{what}: use another folder"
+                )
+    record = {"suite": study.name, "tasks": {**old_tasks, **mine}}
+    atomic_write(path, lambda tmp: tmp.write_text(json.dumps(record, indent=1, sort_keys=True)))
+
+
+def format_study_table(
+    summary: pd.DataFrame, reference: str, info: dict[str, Any] | None = None
+) -> str:
+    """The printed table of :func:`run_study_suite`: one line per (cell, method)."""
+    from smcmc.experiments.summary import sweep_rows
+
+    head, rows = sweep_rows(summary, reference)
+    widths = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(head)]
+    lines = []
+    if info:
+        lines.append(
+            f"machine: {info['cores']} cores, {info['cpu']}, Python {info['python']}, "
+            f"numpy {info['numpy']}, numba {info['numba']}"
+        )
+
+    def line(cells: list[str]) -> str:
+        first = [c.ljust(w) for c, w in zip(cells[:2], widths[:2], strict=True)]
+        rest = [c.rjust(w) for c, w in zip(cells[2:], widths[2:], strict=True)]
+        return "  ".join(first + rest)
+
+    lines += [line(head), "-" * len(line(head))]
+    previous = None
+    for r in rows:
+        if previous is not None and r[0] != previous:
+            lines.append("")
+        lines.append(line(r))
+        previous = r[0]
     return "\n".join(lines)

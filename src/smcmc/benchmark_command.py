@@ -1,4 +1,10 @@
-"""``smcmc bench``: run the benchmark suite, print its table, write CSV and the log-log figure."""
+"""``smcmc bench``: run the benchmark suite, print its table, write CSV and the log-log figure.
+
+``--suite main`` (default) is the suite of :data:`smcmc.benchmark.CONFIGS` over the totals of
+points per scan; ``--suite STUDY`` (a built-in study such as ``regimes``, or a study file) runs
+that study's cells side by side in this process (:func:`smcmc.benchmark.run_study_suite`),
+with the study's own definition of the cells and methods.
+"""
 
 from __future__ import annotations
 
@@ -10,44 +16,73 @@ from smcmc import benchmark as b
 #: The quick preset: a smoke run of the suite's main rows in well under a minute.
 QUICK = {"totals": (500.0, 2500.0), "seeds": 2, "n_steps": 5,
          "configs": ("standard", "paper", "delayed-exact", "fast")}
+#: Defaults of the main suite's own options (None on the parser, so a study suite can tell
+#: whether they were given).
+MAIN_DEFAULTS = {"seed": 0, "audit_seeds": 2, "n_steps": 20}
 
 
 def add_bench_arguments(parser: argparse.ArgumentParser) -> None:
+    from smcmc.experiments.study import builtin_studies
+
     names = b.config_names()
     parser.add_argument(
+        "--suite", default=b.MAIN_SUITE, metavar="NAME",
+        help=f"'{b.MAIN_SUITE}' (default): the configurations below over --totals; or a study "
+        f"({', '.join(builtin_studies())}, or a .toml file) whose cells run side by side: "
+        "RMSE paired with standard, lost-track rate, NEES, coverage, D, time ratio",
+    )
+    parser.add_argument(
         "--totals", type=float, nargs="+", default=None, metavar="M",
-        help="mean points per scan, clutter:target 4:1 (default: "
+        help="main suite: mean points per scan, clutter:target 4:1 (default: "
         f"{' '.join(str(t) for t in b.DEFAULT_TOTALS)})",
     )
     parser.add_argument(
         "--seeds", type=int, default=None, metavar="N",
-        help=f"scenarios per total (default: {b.DEFAULT_SEEDS})",
+        help=f"scenarios per total or per cell (default: {b.DEFAULT_SEEDS}; a study suite: "
+        "the study's runs)",
     )
     parser.add_argument(
-        "--configs", nargs="+", choices=names, default=None, metavar="NAME",
-        help=f"configurations to run, 'standard' always included ({', '.join(names)})",
+        "--configs", nargs="+", default=None, metavar="NAME",
+        help=f"configurations to run, 'standard' always included (main suite: "
+        f"{', '.join(names)}; a study suite: its method labels)",
     )
     parser.add_argument(
-        "--out", default="bench-results", metavar="DIR",
-        help="folder of raw.csv, summary.csv and time_per_scan.png; a rerun resumes "
-        "(default: bench-results)",
-    )
-    parser.add_argument("--seed", type=int, default=0, metavar="S", help="root seed (default: 0)")
-    parser.add_argument(
-        "--audit-seeds", type=int, default=2, metavar="K",
-        help="seeds on which subsampled configurations are audited (default: 2)",
+        "--cells", nargs="+", default=None, metavar="LABEL",
+        help="study suite: the cells (setting labels) to run (default: all)",
     )
     parser.add_argument(
-        "--n-steps", type=int, default=None, metavar="T", help="scans per scenario (default: 20)"
+        "--out", default=None, metavar="DIR",
+        help="folder of raw.csv, summary.csv (and for the main suite time_per_scan.png); a "
+        "rerun resumes (default: bench-results, or bench-results-<study>)",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=None, metavar="S",
+        help="root seed (default: 0, or the study's)",
+    )
+    parser.add_argument(
+        "--audit-seeds", type=int, default=None, metavar="K",
+        help="main suite: seeds on which subsampled configurations are audited (default: 2)",
+    )
+    parser.add_argument(
+        "--n-steps", type=int, default=None, metavar="T",
+        help="main suite: scans per scenario (default: 20)",
     )
     parser.add_argument(
         "--quick", action="store_true",
-        help=f"smoke run: totals 500 2500, 2 seeds, 5 scans, configs {' '.join(QUICK['configs'])}",
+        help=f"smoke run: totals 500 2500, 2 seeds, 5 scans, configs {' '.join(QUICK['configs'])}"
+        "; a study suite: the study's quick preset",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
 
 
 def run_bench(args: argparse.Namespace) -> int:
+    if args.suite != b.MAIN_SUITE:
+        return _run_study_bench(args)
+    if args.cells is not None:
+        raise ValueError(
+            f"--cells: applies to a study suite (--suite regimes), not {b.MAIN_SUITE!r}"
+        )
+
     def given(value, quick, default):
         if value is not None:
             return value
@@ -55,26 +90,35 @@ def run_bench(args: argparse.Namespace) -> int:
 
     totals = given(args.totals, QUICK["totals"], b.DEFAULT_TOTALS)
     n_seeds = given(args.seeds, QUICK["seeds"], b.DEFAULT_SEEDS)
-    n_steps = given(args.n_steps, QUICK["n_steps"], 20)
+    n_steps = given(args.n_steps, QUICK["n_steps"], MAIN_DEFAULTS["n_steps"])
     names = given(args.configs, QUICK["configs"], b.config_names())
+    unknown = [n for n in names if n not in b.config_names()]
+    if unknown:
+        raise ValueError(
+            f"--configs: unknown configuration {unknown[0]!r} (choose from "
+            f"{', '.join(b.config_names())})"
+        )
     if b.REFERENCE not in names:
         names = (b.REFERENCE, *names)
     configs = [c for c in b.CONFIGS if c.name in names]
     from smcmc.plotting import check_figure_path, plot_bench
 
-    figure = check_figure_path(f"{args.out}/time_per_scan.png")
+    out = args.out or "bench-results"
+    figure = check_figure_path(f"{out}/time_per_scan.png")
     say = None if args.no_progress else (lambda s: print(s, file=sys.stderr, flush=True))
+    seed = MAIN_DEFAULTS["seed"] if args.seed is None else args.seed
+    audit_seeds = MAIN_DEFAULTS["audit_seeds"] if args.audit_seeds is None else args.audit_seeds
     raw = b.run_suite(
-        args.out, totals=totals, n_seeds=n_seeds, configs=configs, seed=args.seed,
-        audit_seeds=args.audit_seeds, n_steps=n_steps, progress=say,
+        out, totals=totals, n_seeds=n_seeds, configs=configs, seed=seed,
+        audit_seeds=audit_seeds, n_steps=n_steps, progress=say,
     )
     raw = raw[raw["config"].isin(names) & raw["total"].isin([float(t) for t in totals])]
     summary = b.summarise(raw)
     slopes = b.slopes(summary)
     info = b.machine()
     floor = b.compiled_floor_ns()
-    summary.to_csv(f"{args.out}/summary.csv", index=False)
-    slopes.rename_axis("config").to_csv(f"{args.out}/slopes.csv")
+    summary.to_csv(f"{out}/summary.csv", index=False)
+    slopes.rename_axis("config").to_csv(f"{out}/slopes.csv")
     title = f"{info['cores']} cores, {info['cpu']}"
     plot_bench(figure, summary, slopes.to_dict(), title=title)
     print(b.format_table(summary, info))
@@ -86,5 +130,42 @@ def run_bench(args: argparse.Namespace) -> int:
     per_term = 1e9 * std["seconds"].sum() / (std["evaluations_per_scan"] * n_steps).sum()
     print(f"compiled-loop floor: {floor:.1f} ns per term; standard sampler: {per_term:.1f} ns "
           f"per term ({per_term / floor:.2f}x the floor)")
-    print(f"wrote {args.out}/raw.csv, summary.csv, slopes.csv, time_per_scan.png")
+    print(f"wrote {out}/raw.csv, summary.csv, slopes.csv, time_per_scan.png")
+    return 0
+
+
+def _run_study_bench(args: argparse.Namespace) -> int:
+    """``--suite STUDY``: the study's cells side by side, and the calibration table."""
+    from smcmc.experiments.study import load_study
+    from smcmc.experiments.summary import summary_table
+
+    for flag, value in (("--totals", args.totals), ("--n-steps", args.n_steps),
+                        ("--audit-seeds", args.audit_seeds)):
+        if value is not None:
+            raise ValueError(f"{flag}: applies to --suite {b.MAIN_SUITE} only, not {args.suite!r}")
+    study = load_study(args.suite)
+    if args.quick:
+        study = study.quick_preset()
+    if args.seed is not None:
+        study = study.replace(seed=args.seed)
+    if args.seeds is not None:
+        study = study.replace(runs=args.seeds)
+    out = args.out or f"bench-results-{study.name}" + ("-quick" if study.quick else "")
+    say = None if args.no_progress else (lambda s: print(s, file=sys.stderr, flush=True))
+    raw = b.run_study_suite(out, study, cells=args.cells, methods=args.configs, progress=say)
+    order = [m.label for m in study.methods if m.label in set(raw["method"])]
+    summary = summary_table(raw, order, study.reference)
+    summary.to_csv(f"{out}/summary.csv", index=False)
+    if study.quick:
+        print("QUICK PRESET: a smoke test of the pipeline, not the study's parameters")
+    print(b.format_study_table(summary, study.reference, b.machine()))
+    print()
+    print(
+        f"{study.runs} seed(s) per cell, every method of a scenario run back to back in this "
+        f"process; ΔRMSE: paired difference to {study.reference} in % ± se; lost: runs with a "
+        "position error above 5 sigma_z after scan 3; NEES: 4 when calibrated; cov50/cov90: "
+        f"coverage of the 50/90 % position ellipses; time: median paired ratio to "
+        f"{study.reference}"
+    )
+    print(f"wrote {out}/raw.csv, summary.csv")
     return 0

@@ -15,6 +15,13 @@ from smcmc.models import STATE_DIM, ConstantVelocity, PoissonClutterLikelihood, 
 
 #: Attempts at drawing a trajectory that stays inside the clutter region before giving up.
 MAX_TRUTH_ATTEMPTS = 1000
+#: Defaults of the clutter-cluster fields of :class:`ScenarioConfig` (the cluster is off).
+CLUSTER_DEFAULTS: dict[str, Any] = {
+    "cluster_rate": 0.0,
+    "cluster_offset": 3.0,
+    "cluster_sd": 1.0,
+    "cluster_angle": None,
+}
 
 
 @dataclass(frozen=True)
@@ -44,12 +51,30 @@ class ScenarioConfig:
     prior_cov : array_like (4, 4)
         Covariance of the prior of ``x_0``, ``diag(1, 1, 0.1, 0.1)``; the prior mean is
         ``initial_state``. The filters draw their initial particles from this prior.
+    cluster_rate : float
+        Mean points per scan of a *clutter cluster near the track* (a decoy), Poisson like the
+        other counts; 0 (the default) switches it off. Not part of :attr:`model`: the tracker's
+        likelihood knows only uniform clutter, as with real sea or ground clutter.
+    cluster_offset : float
+        Distance of the cluster's centre from the true target position, in measurement
+        standard deviations: the centre is :math:`Hx_k + d\,L u`, with :math:`d` this value,
+        :math:`L` the Cholesky factor of :math:`\Sigma` and :math:`u` a unit vector, so its
+        Mahalanobis distance under :math:`\Sigma` is :math:`d` (:math:`d \sigma_z` when
+        :math:`\Sigma = \sigma_z^2 I`). Default 3.
+    cluster_sd : float
+        Spread of the cluster in the same units: its points are :math:`N(\text{centre},
+        s^2 \Sigma)` with :math:`s` this value (default 1: shaped like the target's own points).
+    cluster_angle : float or None
+        Direction of :math:`u` in radians, ``(cos, sin)``; the same at every scan, so the
+        cluster follows the target. ``None`` (default): drawn uniformly once per scenario from
+        the scenario's cluster stream.
 
     Notes
     -----
     :func:`simulate` keeps only trajectories whose positions stay inside the clutter square,
     shrunk by a margin of 5 measurement standard deviations, so that every target point could
     also have been clutter; with the defaults a redraw is needed in well under 1% of seeds.
+    Cluster points may fall outside the square.
     """
 
     n_steps: int = 20
@@ -62,10 +87,20 @@ class ScenarioConfig:
     meas_cov: np.ndarray = field(default_factory=lambda: np.eye(2))
     initial_state: np.ndarray = field(default_factory=lambda: np.array([-10.0, -10.0, 1.0, 1.0]))
     prior_cov: np.ndarray = field(default_factory=lambda: np.diag([1.0, 1.0, 0.1, 0.1]))
+    cluster_rate: float = 0.0
+    cluster_offset: float = 3.0
+    cluster_sd: float = 1.0
+    cluster_angle: float | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         set_(self, "n_steps", v.positive_int("n_steps", self.n_steps))
+        set_(self, "cluster_rate", v.nonnegative_float("cluster_rate", self.cluster_rate))
+        set_(self, "cluster_offset", v.nonnegative_float("cluster_offset", self.cluster_offset))
+        set_(self, "cluster_sd", v.positive_float("cluster_sd", self.cluster_sd))
+        if self.cluster_angle is not None:
+            angle = v.finite_array("cluster_angle", self.cluster_angle, ())
+            set_(self, "cluster_angle", float(angle))
         center = v.finite_array("clutter_center", self.clutter_center, (2,))
         set_(self, "clutter_center", (float(center[0]), float(center[1])))
         set_(
@@ -109,10 +144,18 @@ class ScenarioConfig:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON/TOML-ready values of every field."""
+        """Plain JSON/TOML-ready values of every field.
+
+        The ``cluster_*`` fields are left out while all of them hold their defaults, so that
+        the dictionary (and every study hash and archive built from it) of a scenario without
+        a cluster is what it was before those fields existed.
+        """
         out: dict[str, Any] = {}
+        default_cluster = all(getattr(self, k) == d for k, d in CLUSTER_DEFAULTS.items())
         for f in dataclasses.fields(self):
             val = getattr(self, f.name)
+            if default_cluster and f.name in CLUSTER_DEFAULTS:
+                continue
             out[f.name] = (
                 val.tolist()
                 if isinstance(val, np.ndarray)
@@ -200,6 +243,14 @@ def simulate(config: ScenarioConfig | None = None, seed: seeds.SeedLike = 0) -> 
     meas = model.measurement
     chol_r = np.linalg.cholesky(meas.meas_cov)
     x0, x1, y0, y1 = config.clutter_bounds
+    cluster = config.cluster_rate > 0.0
+    if cluster:
+        # The cluster draws only from streams of its own: switching it on changes neither the
+        # truth nor the target and clutter points of any scan (only their shuffled order).
+        angle = config.cluster_angle
+        if angle is None:
+            angle = float(seeds.generator(base, seeds.CLUSTER).uniform(0.0, 2.0 * math.pi))
+        shift = config.cluster_offset * (chol_r @ np.array([math.cos(angle), math.sin(angle)]))
     scans, n_target = [], np.empty(config.n_steps, dtype=np.int64)
     for k in range(config.n_steps):
         rng = seeds.generator(base, seeds.MEASUREMENTS, k)
@@ -207,7 +258,14 @@ def simulate(config: ScenarioConfig | None = None, seed: seeds.SeedLike = 0) -> 
         m_c = int(rng.poisson(meas.lambda_clutter))
         target = truth[k, :2] + rng.standard_normal((m_x, 2)) @ chol_r.T
         clutter = np.column_stack([rng.uniform(x0, x1, m_c), rng.uniform(y0, y1, m_c)])
-        points = np.concatenate([target, clutter])[rng.permutation(m_x + m_c)]
+        parts = [target, clutter]
+        if cluster:
+            crng = seeds.generator(base, seeds.CLUSTER, k)
+            m_b = int(crng.poisson(config.cluster_rate))
+            white = crng.standard_normal((m_b, 2))
+            parts.append(truth[k, :2] + shift + config.cluster_sd * (white @ chol_r.T))
+        n_all = sum(p.shape[0] for p in parts)
+        points = np.concatenate(parts)[rng.permutation(n_all)]
         points.setflags(write=False)
         scans.append(points)
         n_target[k] = m_x

@@ -15,6 +15,9 @@ SeedLike = int | np.random.SeedSequence | np.random.Generator | None
 
 #: Stream names (first element of a child path).
 INIT, SCAN, TRUTH, MEASUREMENTS, RUN, SETTING, METHOD = range(7)
+#: The clutter cluster of a simulated scenario; numbered after the others so that adding it
+#: changed no existing stream.
+CLUSTER = 7
 
 
 def root(seed: SeedLike) -> np.random.SeedSequence:

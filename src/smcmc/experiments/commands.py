@@ -43,7 +43,8 @@ def add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--quick",
         action="store_true",
-        help="quick preset (3 runs, N=100, N_burn=25, T=5): a smoke test, not the paper",
+        help="quick preset (N=100, N_burn=25, T=5; 3 runs, or what the study's [quick] table "
+        "says): a smoke test, not the paper",
     )
     parser.add_argument("--seed", type=int, help="root seed (default: the study's)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")

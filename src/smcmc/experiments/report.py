@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +10,7 @@ import pandas as pd
 from smcmc.experiments import store
 from smcmc.experiments.plots import plot_study
 from smcmc.experiments.study import QUICK_LABEL
-from smcmc.experiments.summary import summary_table
+from smcmc.experiments.summary import format_pm, summary_table, sweep_rows
 from smcmc.io import atomic_write
 
 FIGURES_DIR = "figures"
@@ -55,7 +54,8 @@ def render(meta: dict[str, Any], df: pd.DataFrame, table: pd.DataFrame, figure: 
     reference = params["reference"]
     others = [m for m in methods if m != reference]
     settings = params["settings"]
-    expected = meta["runs"] * len(settings) * len(methods)
+    # A method restricted to some settings has no options entry (and no tasks) elsewhere.
+    expected = meta["runs"] * sum(len(s["options"]) for s in settings)
     lines = [f"# Study `{meta['name']}`", ""]
     if meta.get("description"):
         lines += [meta["description"], ""]
@@ -66,7 +66,9 @@ def render(meta: dict[str, Any], df: pd.DataFrame, table: pd.DataFrame, figure: 
         ]
     lines += [
         f"Finished tasks: {len(df)} of {expected} ({len(settings)} settings x "
-        f"{meta['runs']} runs x {len(methods)} methods).",
+        f"{meta['runs']} runs x {len(methods)} methods"
+        + ("" if expected == meta["runs"] * len(settings) * len(methods)
+           else ", some methods on some settings only") + ").",
         "",
         "Command:",
         "",
@@ -91,6 +93,25 @@ def render(meta: dict[str, Any], df: pd.DataFrame, table: pd.DataFrame, figure: 
         "of a shared machine (compilation excluded): read them as indicative, and quote speed "
         "from the benchmarks.",
         "",
+        "## Calibration and robustness",
+        "",
+    ]
+    head, rows = sweep_rows(table, reference)
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    lines += [
+        "",
+        f"ΔRMSE: per run, the method's mean RMSE minus `{reference}`'s on the same scenario, "
+        f"averaged over runs, in % of `{reference}`'s mean RMSE, ± paired standard error. "
+        "lost: runs whose position error exceeded 5 measurement sds at some scan from the "
+        "fourth on (`smcmc.metrics.lost_track`). NEES: mean over runs and scans of the "
+        "normalised estimation error squared of the 4-D state (4 when the posterior "
+        "covariance is calibrated; above 4: overconfident). cov50, cov90: fraction of scans "
+        "whose true position lies in the 50 % and 90 % Gaussian credible ellipse of the "
+        "position (0.5 and 0.9 when calibrated). Every mean includes the lost runs; `—`: not "
+        f"in the records (tasks written before these metrics existed). time: median over runs "
+        f"of the paired wall-time ratio to `{reference}`.",
+        "",
         "## Parameters",
         "",
     ]
@@ -114,16 +135,16 @@ def _results_table(table, settings, methods, reference, others) -> list[str]:
         by = {r["method"]: r for _, r in rows.iterrows()}
         runs = min((int(r["runs"]) for r in by.values()), default=0)
         cells = [s["label"], str(runs)]
-        cells += [_pm(by[m]["rmse"], by[m]["rmse_se"]) if m in by else "—" for m in methods]
+        cells += [format_pm(by[m]["rmse"], by[m]["rmse_se"]) if m in by else "—" for m in methods]
         for m in others:
             if m not in by:
                 cells += ["—"] * 3
                 continue
             r = by[m]
             cells += [
-                _pm(r["d"], r["d_se"]),
-                _pm(r["eval_ratio"], r["eval_ratio_se"]),
-                _pm(r["time_ratio"], r["time_ratio_se"]),
+                format_pm(r["d"], r["d_se"]),
+                format_pm(r["eval_ratio"], r["eval_ratio_se"]),
+                format_pm(r["time_ratio"], r["time_ratio_se"]),
             ]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
@@ -133,17 +154,33 @@ def _parameter_lines(meta: dict[str, Any]) -> list[str]:
     params = meta["parameters"]
     settings = params["settings"]
     flat = [_flatten(s) for s in settings]
-    keys = list(flat[0])
-    varying = [k for k in keys if any(f.get(k) != flat[0].get(k) for f in flat)]
+    # Union in first-seen order: a cluster or a method restricted to some settings adds keys
+    # that the first setting may lack.
+    keys = list(dict.fromkeys(k for f in flat for k in f))
+    varying = [k for k in keys if any(k not in f or f[k] != flat[0].get(k) for f in flat)]
     common = [k for k in keys if k not in varying]
     lines = [
         f"Study hash `{meta['hash']}`; root seed {params['seed']}; "
         f"source {meta.get('source', '?')}; ratios against `{params['reference']}`.",
         "",
         "Methods: "
-        + ", ".join(f"`{m['label']}` (track method `{m['method']}`)" for m in params["methods"])
+        + ", ".join(
+            f"`{m['label']}` (track method `{m['method']}`"
+            + (f"; settings {', '.join(m['settings'])} only" if m.get("settings") else "")
+            + ")"
+            for m in params["methods"]
+        )
         + ".",
         "",
+    ]
+    if meta.get("omitted_methods"):
+        lines += [
+            "Optional methods left out (not in the smcmc that ran this): "
+            + ", ".join(f"`{m}`" for m in meta["omitted_methods"])
+            + ".",
+            "",
+        ]
+    lines += [
         "Common to every setting:",
         "",
     ]
@@ -158,7 +195,9 @@ def _parameter_lines(meta: dict[str, Any]) -> list[str]:
         ]
         for s, f in zip(settings, flat, strict=True):
             lines.append(
-                f"| {s['label']} | " + " | ".join(_fmt_value(f.get(k)) for k in varying) + " |"
+                f"| {s['label']} | "
+                + " | ".join(_fmt_value(f[k]) if k in f else "—" for k in varying)
+                + " |"
             )
     return lines
 
@@ -183,16 +222,3 @@ def _fmt_value(x: Any) -> str:
     return str(x)
 
 
-def _pm(mean: float, se: float) -> str:
-    if not math.isfinite(mean):
-        return "—"
-    digits = _digits(se if math.isfinite(se) and se > 0 else abs(mean) * 1e-3)
-    text = f"{mean:.{digits}f}"
-    return f"{text} ± {se:.{digits}f}" if math.isfinite(se) else text
-
-
-def _digits(scale: float) -> int:
-    # Two significant digits of the standard error decide the printed precision.
-    if scale <= 0 or not math.isfinite(scale):
-        return 3
-    return max(0, min(8, 1 - math.floor(math.log10(scale))))

@@ -54,11 +54,14 @@ class RunSummary:
 
 
 def tasks_of(study: Study) -> list[Task]:
-    """Every task of the study's grid, in (setting, run, method) order."""
+    """Every task of the study's grid, in (setting, run, method) order; a method restricted
+    to some settings (``MethodSpec.settings``) has tasks on those only."""
     out = []
     for s in study.resolve():
         for r in range(study.runs):
             for m in study.methods:
+                if m.label not in s.options:
+                    continue
                 out.append(
                     Task(
                         study_hash=study.hash,
@@ -100,8 +103,9 @@ def run_study(
         Results folder; created if missing. A folder holding results of another study or
         parameter set is refused.
     runs : int, optional
-        Runs per setting (default: the study's, or 3 for the quick preset). More runs can be
-        added to an existing folder later: run ``r``'s numbers do not depend on this.
+        Runs per setting (default: the study's, or the quick preset's: 3 unless the study's
+        ``[quick]`` table says otherwise). More runs can be added to an existing folder
+        later: run ``r``'s numbers do not depend on this.
     jobs : int
         Worker processes for ``"joblib"`` and ``"dask-local"``.
     backend : {"joblib", "dask-local", "serial"}

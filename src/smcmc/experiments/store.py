@@ -124,6 +124,8 @@ def write_study_json(
             "parameters": study.parameters(),
             "invocations": [],
         }
+    if study.omitted:
+        meta["omitted_methods"] = list(study.omitted)
     meta["runs"] = max(int(meta.get("runs", 0)), study.runs)
     meta["updated"] = now
     meta["command"] = command

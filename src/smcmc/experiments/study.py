@@ -1,8 +1,9 @@
 """Studies as data: the TOML schema, its strict validation, and the resolved parameter grid.
 
 A study compares tracking methods over a list of *settings* (one value of the swept parameter
-each), on ``runs`` independent simulated scenarios per setting. The paper's three studies ship
-as ``studies/*.toml`` inside this package; a user writes their own with the same schema.
+each), on ``runs`` independent simulated scenarios per setting. The paper's three studies and
+the regime sweep (``regimes``) ship as ``studies/*.toml`` inside this package; a user writes
+their own with the same schema.
 
 Schema
 ------
@@ -18,7 +19,8 @@ Top level (unknown keys are an error)::
     [base]                       # optional: parameters shared by every setting
     n_steps = 20                 # any ScenarioConfig field (n_steps, dt, sigma_x,
     lambda_target = 500.0        #   lambda_target, lambda_clutter, clutter_area,
-    ...                          #   clutter_center, meas_cov, initial_state, prior_cov)
+    ...                          #   clutter_center, meas_cov, initial_state, prior_cov,
+                                 #   cluster_rate, cluster_offset, cluster_sd, cluster_angle)
     n_iter = 500                 # sampler: n_iter (N), n_burn (N_burn)
     n_burn = 125
     proposal_cov = 0.01          # method options: proposal_cov (standard, subsampled),
@@ -30,11 +32,20 @@ Top level (unknown keys are an error)::
     lambda_target = 50.0         # any key allowed in [base]; overrides it
     lambda_clutter = 200.0
 
+    [quick]                      # optional: what --quick runs (default: 3 runs, every setting)
+    runs = 2                     # runs per setting of the quick preset
+    settings = ["250"]           # only these settings (their seeds are those of the full study)
+    n_particles = 2000           # any key allowed in [base], applied last (after QUICK_OVERRIDES)
+
 An entry of ``methods`` is a method name accepted by :func:`smcmc.track`, or a table with
 keys ``method``, ``label`` (default: ``method``) and ``options`` to run one method with options
 of its own, written inline on one line
 (``{ method = "subsampled", label = "sub-df", options = { bound = "data-free" } }``) or, for
 the whole list, as ``[[methods]]`` tables. Labels are unique and name the result files.
+Two more keys of a method table: ``settings``, a list of setting labels, runs the method on
+those settings only (an expensive reference where it is affordable; the ``reference`` method
+runs everywhere); ``optional = true`` leaves the method out, and says so, when this
+installation of smcmc has no such method (instead of rejecting the study).
 A method option given in ``[base]`` or a setting reaches only the methods that take it; a key
 that no listed method takes is an error, and so is a key set both in a method's ``options`` and
 in a setting (it would be ambiguous which one wins).
@@ -78,16 +89,21 @@ QUICK_OVERRIDES: Mapping[str, int] = MappingProxyType({"n_iter": 100, "n_burn": 
 QUICK_LABEL = "QUICK PRESET — not the paper's parameters"
 
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
-_TOP_KEYS = ("name", "description", "runs", "seed", "methods", "reference", "base", "settings")
-_METHOD_KEYS = ("method", "label", "options")
+_TOP_KEYS = (
+    "name", "description", "runs", "seed", "methods", "reference", "base", "settings", "quick",
+)
+_METHOD_KEYS = ("method", "label", "options", "settings", "optional")
 
 # Kinds checked before values: "int" (not bool), "number" (int or float, not bool), "array"
 # (nested list of numbers), "number|array", "str", "bool".
 _SCENARIO_KINDS: dict[str, str] = {}
 for _f in dataclasses.fields(ScenarioConfig):
     _d = _f.default if _f.default is not dataclasses.MISSING else _f.default_factory()  # type: ignore[misc]
+    # A field whose default is None (cluster_angle) is a number when given: TOML has no null.
     _SCENARIO_KINDS[_f.name] = (
-        "int" if isinstance(_d, int) else "number" if isinstance(_d, float) else "array"
+        "int"
+        if isinstance(_d, int)
+        else "number" if isinstance(_d, float) or _d is None else "array"
     )
 _SAMPLER_KINDS = {"n_iter": "int", "n_burn": "int"}
 _OPTION_KINDS = {
@@ -108,6 +124,7 @@ _OPTION_KINDS = {
     "rho": "number",
     "settle": "bool",
     "strata": "bool",
+    "guard": "number",
 }
 #: Which options each method takes, as :mod:`smcmc.filters` registered them.
 METHOD_OPTIONS: Mapping[str, frozenset[str]] = MappingProxyType(
@@ -122,14 +139,24 @@ _TRACK_DEFAULTS = {
 @dataclass(frozen=True)
 class MethodSpec:
     """One compared method: a ``label`` naming it in results, the ``method`` given to
-    :func:`smcmc.track`, and options of its own (read-only)."""
+    :func:`smcmc.track`, options of its own (read-only), and the labels of the settings it
+    runs on (``None``: all)."""
 
     label: str
     method: str
     options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    settings: tuple[str, ...] | None = None
+
+    def runs_on(self, setting: str) -> bool:
+        """Whether the method runs on the setting labelled ``setting``."""
+        return self.settings is None or setting in self.settings
 
     def to_dict(self) -> dict[str, Any]:
-        return {"label": self.label, "method": self.method, "options": _thaw(self.options)}
+        out = {"label": self.label, "method": self.method, "options": _thaw(self.options)}
+        # Only when restricted, so that the parameters (and hashes) of other studies stay put.
+        if self.settings is not None:
+            out["settings"] = list(self.settings)
+        return out
 
 
 @dataclass(frozen=True)
@@ -156,7 +183,8 @@ class ResolvedSetting:
     n_iter, n_burn : int
         ``N`` and ``N_burn``.
     options : dict
-        Method label -> options passed to :func:`smcmc.track`.
+        Method label -> options passed to :func:`smcmc.track`, for the methods that run on
+        this setting (see ``MethodSpec.settings``) and only those.
     """
 
     index: int
@@ -191,6 +219,10 @@ class Study:
         Where the study came from (file path, built-in name or ``"<string>"``), for messages.
     quick : bool
         True for the quick preset (:meth:`quick_preset`).
+    quick_table : mapping
+        The study's ``[quick]`` table (``runs``, ``settings``, parameters), empty if none.
+    omitted : tuple of str
+        Labels of ``optional`` methods left out because this installation lacks them.
     """
 
     name: str
@@ -203,6 +235,8 @@ class Study:
     settings: tuple[Setting, ...]
     source: str = "<string>"
     quick: bool = False
+    quick_table: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    omitted: tuple[str, ...] = ()
 
     def replace(self, *, runs: int | None = None, seed: int | None = None) -> Study:
         """A copy with another number of runs and/or root seed (validated)."""
@@ -215,15 +249,25 @@ class Study:
 
     def quick_preset(self) -> Study:
         """The same study shrunk to :data:`QUICK_RUNS` runs and :data:`QUICK_OVERRIDES`
-        (applied on top of every setting), flagged ``quick`` so it can never pass for a full
-        run: its hash differs and its figures and report say so."""
+        (applied on top of every setting), or to what its ``[quick]`` table says (runs, a
+        subset of the settings, parameters applied last), flagged ``quick`` so it can never
+        pass for a full run: its hash differs and its figures and report say so."""
         if self.quick:
             return self
-        return dataclasses.replace(self, runs=QUICK_RUNS, quick=True)
+        runs = self.quick_table.get("runs", QUICK_RUNS)
+        return dataclasses.replace(self, runs=runs, quick=True)
 
     def resolve(self) -> tuple[ResolvedSetting, ...]:
-        """The full parameters of every setting (validated when the study was built)."""
-        return tuple(_resolve_setting(self, i, s) for i, s in enumerate(self.settings))
+        """The full parameters of every setting (validated when the study was built); under
+        the quick preset, of the settings its ``[quick]`` table keeps. ``index`` stays the
+        setting's position in the study, so a setting's scenarios never depend on which
+        others run."""
+        keep = self.quick_table.get("settings") if self.quick else None
+        return tuple(
+            _resolve_setting(self, i, s)
+            for i, s in enumerate(self.settings)
+            if keep is None or s.label in keep
+        )
 
     def parameters(self) -> dict[str, Any]:
         """Everything that determines a task's numbers, as JSON-ready values (hashed)."""
@@ -245,8 +289,9 @@ class Study:
         return hashlib.sha256(text.encode()).hexdigest()
 
     def to_dict(self) -> dict[str, Any]:
-        """The study in its file schema (``quick`` and ``source`` are not part of it)."""
-        return {
+        """The study in its file schema (``quick``, ``source`` and ``omitted`` are not part of
+        it; the methods are those this installation runs)."""
+        out = {
             "name": self.name,
             "description": self.description,
             "runs": self.runs,
@@ -256,6 +301,9 @@ class Study:
             "base": _thaw(self.base),
             "settings": [s.to_dict() for s in self.settings],
         }
+        if self.quick_table:
+            out["quick"] = _thaw(self.quick_table)
+        return out
 
 
 def builtin_studies() -> tuple[str, ...]:
@@ -272,8 +320,8 @@ def load_study(study: str | Path) -> Study:
     Parameters
     ----------
     study : str or Path
-        ``"measurements"``, ``"ratio"``, ``"covariance"``, or the path of a TOML file with the
-        schema of this module.
+        ``"measurements"``, ``"ratio"``, ``"covariance"``, ``"regimes"``, or the path of a TOML
+        file with the schema of this module.
 
     Raises
     ------
@@ -331,7 +379,7 @@ def study_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Study:
         raise fail("description", f"must be a string, got {_type(description)}")
     runs = _checked(fail, "runs", lambda: _positive_int("runs", data["runs"]))
     seed = _checked(fail, "seed", lambda: _seed("seed", data.get("seed", 0)))
-    methods = _methods(data["methods"], fail)
+    methods, omitted = _methods(data["methods"], fail)
     labels = [m.label for m in methods]
     reference = data.get("reference")
     if reference is None:
@@ -366,6 +414,22 @@ def study_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Study:
                     f"also set in the options of method {m.label!r}; set it in one place",
                 )
         settings.append(Setting(label, _freeze(overrides)))
+    setting_labels = [s.label for s in settings]
+    for i, m in enumerate(methods):
+        if m.settings is None:
+            continue
+        unknown_labels = [x for x in m.settings if x not in setting_labels]
+        if unknown_labels:
+            raise fail(
+                f"methods[{i}].settings",
+                f"no setting labelled {unknown_labels[0]!r} (settings: {setting_labels})",
+            )
+        if m.label == reference:
+            raise fail(
+                f"methods[{i}].settings",
+                f"the reference method {reference!r} must run on every setting",
+            )
+    quick_table = _quick_table(data.get("quick", {}), setting_labels, accepted, methods, fail)
     study = Study(
         name=name,
         description=description,
@@ -376,6 +440,8 @@ def study_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Study:
         base=_freeze(base),
         settings=tuple(settings),
         source=source,
+        quick_table=_freeze(quick_table),
+        omitted=omitted,
     )
     # Validate the values of every resolved setting now (and of its quick preset, whose
     # overrides can break n_burn < n_iter), so that a bad study fails before any work starts.
@@ -391,11 +457,13 @@ def study_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Study:
     return study
 
 
-def _methods(raw: Any, fail) -> tuple[MethodSpec, ...]:
+def _methods(raw: Any, fail) -> tuple[tuple[MethodSpec, ...], tuple[str, ...]]:
+    """The method specs, and the labels of the ``optional`` ones this installation lacks."""
     if not isinstance(raw, list) or not raw:
         raise fail("methods", 'must be a non-empty list, e.g. ["standard", "subsampled"]')
     known = filters.methods()
     out: list[MethodSpec] = []
+    omitted: list[str] = []
     for i, entry in enumerate(raw):
         where = f"methods[{i}]"
         if isinstance(entry, str):
@@ -406,11 +474,31 @@ def _methods(raw: Any, fail) -> tuple[MethodSpec, ...]:
         if unknown:
             raise fail(f"{where}.{unknown[0]}", f"unknown key (allowed: {', '.join(_METHOD_KEYS)})")
         method = entry.get("method")
+        optional = entry.get("optional", False)
+        if not isinstance(optional, bool):
+            raise fail(f"{where}.optional", f"must be true or false, got {optional!r}")
+        if optional and isinstance(method, str) and method not in known:
+            label = _label(f"{where}.label", entry.get("label", method), fail, pattern=True)
+            omitted.append(label)
+            continue
         if method not in known:
             raise fail(f"{where}.method", f"must be one of {', '.join(known)}; got {method!r}")
         label = _label(f"{where}.label", entry.get("label", method), fail, pattern=True)
         if label in (m.label for m in out):
             raise fail(f"{where}.label", f"duplicate method label {label!r}")
+        only = entry.get("settings")
+        if only is not None:
+            if (
+                not isinstance(only, list)
+                or not only
+                or not all(isinstance(x, str) for x in only)
+                or len(set(only)) != len(only)
+            ):
+                raise fail(
+                    f"{where}.settings",
+                    f"must be a non-empty list of distinct setting labels, got {only!r}",
+                )
+            only = tuple(only)
         opts = entry.get("options", {})
         if not isinstance(opts, Mapping):
             raise fail(f"{where}.options", f"must be a table, got {_type(opts)}")
@@ -422,8 +510,43 @@ def _methods(raw: Any, fail) -> tuple[MethodSpec, ...]:
             if key in _OPTION_KINDS:
                 _kind(f"{where}.options.{key}", val, _OPTION_KINDS[key], fail)
                 _checked(fail, f"{where}.options.{key}", lambda k=key, x=val: _option(k, x))
-        out.append(MethodSpec(label, method, _freeze(dict(opts))))
-    return tuple(out)
+        out.append(MethodSpec(label, method, _freeze(dict(opts)), only))
+    if not out:
+        raise fail("methods", "no method of this study is available in this installation")
+    return tuple(out), tuple(omitted)
+
+
+def _quick_table(
+    raw: Any, setting_labels: list[str], accepted: frozenset[str], methods, fail
+) -> dict[str, Any]:
+    """Validate the ``[quick]`` table: ``runs``, ``settings`` and parameters."""
+    if not isinstance(raw, Mapping):
+        raise fail("quick", f"must be a table, got {_type(raw)}")
+    out: dict[str, Any] = {}
+    params = {k: val for k, val in raw.items() if k not in ("runs", "settings")}
+    if "runs" in raw:
+        out["runs"] = _checked(fail, "quick.runs", lambda: _positive_int("runs", raw["runs"]))
+    if "settings" in raw:
+        keep = raw["settings"]
+        if not isinstance(keep, list) or not keep or not all(isinstance(x, str) for x in keep):
+            raise fail(
+                "quick.settings", f"must be a non-empty list of setting labels, got {keep!r}"
+            )
+        unknown = [x for x in keep if x not in setting_labels]
+        if unknown:
+            raise fail(
+                "quick.settings", f"no setting labelled {unknown[0]!r} (settings: {setting_labels})"
+            )
+        out["settings"] = list(dict.fromkeys(keep))
+    params = _parameters(params, "quick", accepted, fail)
+    for m in methods:
+        clash = sorted(set(m.options) & set(params))
+        if clash:
+            raise fail(
+                f"quick.{clash[0]}",
+                f"also set in the options of method {m.label!r}; set it in one place",
+            )
+    return {**out, **params}
 
 
 def _accepted_options(methods: tuple[MethodSpec, ...]) -> frozenset[str]:
@@ -457,6 +580,9 @@ def _resolve_setting(study: Study, index: int, setting: Setting) -> ResolvedSett
     merged = {**_thaw(study.base), **_thaw(setting.overrides)}
     if study.quick:
         merged.update(QUICK_OVERRIDES)
+        merged.update(
+            {k: val for k, val in _thaw(study.quick_table).items() if k not in ("runs", "settings")}
+        )
     scenario = {k: merged[k] for k in _SCENARIO_KINDS if k in merged}
     config = ScenarioConfig.from_dict(scenario)
     n_iter = v.positive_int("n_iter", merged.get("n_iter", _TRACK_DEFAULTS["n_iter"]))
@@ -465,6 +591,8 @@ def _resolve_setting(study: Study, index: int, setting: Setting) -> ResolvedSett
         raise ValueError(f"n_burn must satisfy 0 <= n_burn < n_iter ({n_iter}), got {n_burn}")
     options: dict[str, dict[str, Any]] = {}
     for m in study.methods:
+        if not m.runs_on(setting.label):
+            continue
         takes = METHOD_OPTIONS.get(m.method, frozenset())
         shared = {k: merged[k] for k in sorted(takes) if k in merged and k not in m.options}
         own = _thaw(m.options)

@@ -3,10 +3,15 @@
 Monte Carlo standard errors are over independent runs: ``sd(ddof=1) / sqrt(n)`` of the per-run
 values, ``nan`` with fewer than two runs. Ratios against the reference method are formed per
 run (both methods tracked the same scenario) and then averaged, so their standard error is that
-of a paired comparison.
+of a paired comparison; so is the relative RMSE difference.
+
+Task records written before a metric existed (the calibration columns ``nees_mean``,
+``coverage50``, ``coverage90``, ``lost``) simply lack it: the table shows ``nan`` there.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pandas as pd
@@ -36,20 +41,62 @@ def rmse_per_step(df: pd.DataFrame, setting_index: int, method: str) -> np.ndarr
 
 def paired_ratio(df: pd.DataFrame, column: str, method: str, reference: str) -> pd.DataFrame:
     """Per (setting, run) ratio ``column[method] / column[reference]`` of runs both finished."""
-    wide = df.pivot_table(index=["setting_index", "run"], columns="method", values=column)
+    wide = _wide(df, column)
     if method not in wide or reference not in wide:
         return pd.DataFrame(columns=["setting_index", "run", "ratio"])
     ratio = (wide[method] / wide[reference]).dropna()
     return ratio.rename("ratio").reset_index()
 
 
+def paired_difference_pct(
+    values: np.ndarray, reference: np.ndarray
+) -> tuple[float, float]:
+    r"""Mean paired difference relative to the reference's mean, in percent, and its error.
+
+    :math:`100\,\bar d / \bar r` with :math:`d_i = v_i - r_i` over the pairs where both are
+    finite, and standard error :math:`100\,\mathrm{sd}(d) / (\sqrt{n}\,\bar r)` (the
+    reference's mean treated as known: its own error is second order for the small
+    differences this measures). ``nan`` without pairs; the error is ``nan`` with one pair.
+    """
+    v = np.asarray(values, dtype=float)
+    r = np.asarray(reference, dtype=float)
+    ok = np.isfinite(v) & np.isfinite(r)
+    if not ok.any():
+        return float("nan"), float("nan")
+    d, base = v[ok] - r[ok], float(r[ok].mean())
+    se = float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else float("nan")
+    return float(100.0 * d.mean() / base), 100.0 * se / base
+
+
+def _column(df: pd.DataFrame, name: str) -> pd.Series:
+    """``df[name]`` as floats, all ``nan`` if the records predate that column."""
+    if name not in df:
+        return pd.Series(np.nan, index=df.index, dtype=float)
+    return pd.to_numeric(df[name], errors="coerce").astype(float)
+
+
+def _wide(df: pd.DataFrame, column: str) -> pd.DataFrame:
+    frame = df[["setting_index", "run", "method"]].assign(value=_column(df, column))
+    return frame.pivot_table(
+        index=["setting_index", "run"], columns="method", values="value", dropna=False
+    )
+
+
 def summary_table(df: pd.DataFrame, methods: list[str], reference: str) -> pd.DataFrame:
-    """One row per (setting, method): runs, RMSE, D, evaluation and time ratios, with errors.
+    r"""One row per (setting, method): runs, RMSE, D, evaluation and time ratios, calibration.
 
     Columns: ``setting_index, setting, method, runs, rmse, rmse_se, rmse_paper, d, d_se,
     eval_ratio, eval_ratio_se, time_ratio, time_ratio_se``; ``rmse`` is the mean over runs of
     each run's mean-over-scans RMSE, ``rmse_paper`` the mean over scans of
     :func:`rmse_per_step`. Ratios are ``nan`` for the reference itself.
+
+    Then: ``rmse_diff_pct, rmse_diff_pct_se`` (:func:`paired_difference_pct` of the runs'
+    mean RMSE against the reference's on the same scenarios), ``time_ratio_median`` (median
+    of the paired time ratios), ``lost_rate, lost_rate_se`` (fraction of runs that lost the
+    target, binomial error :math:`\sqrt{p(1-p)/n}`), ``nees, nees_se`` (mean over runs of each
+    run's mean NEES; 4 when calibrated), ``coverage50, coverage50_se, coverage90,
+    coverage90_se`` (mean over runs of each run's fraction of covered scans; the level when
+    calibrated). Every mean is over all runs, lost ones included.
     """
     rows = []
     if df.empty:
@@ -60,6 +107,7 @@ def summary_table(df: pd.DataFrame, methods: list[str], reference: str) -> pd.Da
         for m in methods
         if m != reference
     }
+    rmse_wide = _wide(df, "mean_rmse")
     labels = df.drop_duplicates("setting_index").set_index("setting_index")["setting"]
     for s, label in labels.sort_index().items():
         for m in methods:
@@ -75,7 +123,11 @@ def summary_table(df: pd.DataFrame, methods: list[str], reference: str) -> pd.Da
                 "runs": len(sub),
                 "rmse": rmse,
                 "rmse_se": rmse_se,
-                "rmse_paper": float(np.mean(rmse_per_step(df, s, m))),
+                # Per-step RMSE needs the per-scan estimates, which summary rows (the bench's
+                # raw.csv) do not carry.
+                "rmse_paper": (
+                    float(np.mean(rmse_per_step(df, s, m))) if "est_x" in df else float("nan")
+                ),
                 "d": d,
                 "d_se": d_se,
             }
@@ -85,8 +137,108 @@ def summary_table(df: pd.DataFrame, methods: list[str], reference: str) -> pd.Da
                     continue
                 r = ratios[(col, m)]
                 row[name], row[f"{name}_se"] = mean_se(r.loc[r["setting_index"] == s, "ratio"])
+            row.update(_calibration(sub))
+            row["rmse_diff_pct"], row["rmse_diff_pct_se"] = float("nan"), float("nan")
+            row["time_ratio_median"] = float("nan")
+            if m != reference and m in rmse_wide and reference in rmse_wide:
+                pairs = rmse_wide.loc[s] if s in rmse_wide.index.get_level_values(0) else None
+                if pairs is not None:
+                    row["rmse_diff_pct"], row["rmse_diff_pct_se"] = paired_difference_pct(
+                        pairs[m].to_numpy(), pairs[reference].to_numpy()
+                    )
+                t = ratios[("seconds", m)]
+                t = t.loc[t["setting_index"] == s, "ratio"].astype(float)
+                row["time_ratio_median"] = float(t.median()) if len(t) else float("nan")
             rows.append(row)
     return pd.DataFrame(rows)
+
+
+#: Header of :func:`sweep_rows`; ``{ref}`` is the reference method's label.
+SWEEP_HEAD = (
+    "setting", "method", "runs", "RMSE", "ΔRMSE vs {ref} %", "lost", "NEES", "cov50", "cov90",
+    "D", "time/{ref}",
+)
+
+
+def sweep_rows(
+    table: pd.DataFrame, reference: str
+) -> tuple[list[str], list[list[str]]]:
+    """The per (setting, method) calibration-and-robustness table as strings.
+
+    Parameters
+    ----------
+    table : DataFrame
+        :func:`summary_table`.
+    reference : str
+        Label of the method the paired columns compare against.
+
+    Returns
+    -------
+    head, rows : list of str, list of list of str
+        ``RMSE`` and the calibration columns are mean ± standard error over runs; ``ΔRMSE`` is
+        the paired difference in percent of the reference's RMSE; ``lost`` counts runs that
+        lost the target out of those that ran; ``time`` is the median paired time ratio.
+        ``—`` marks what the records do not hold.
+    """
+    head = [h.format(ref=reference) for h in SWEEP_HEAD]
+    rows: list[list[str]] = []
+    if table.empty:
+        return head, rows
+    for _, r in table.iterrows():
+        is_ref = r["method"] == reference
+        lost = r.get("lost_rate", float("nan"))
+        rows.append([
+            str(r["setting"]),
+            str(r["method"]),
+            str(int(r["runs"])),
+            format_pm(r["rmse"], r["rmse_se"]),
+            "(reference)" if is_ref else _pct(r["rmse_diff_pct"], r["rmse_diff_pct_se"]),
+            "—" if not math.isfinite(lost) else f"{round(lost * r['runs']):d}/{int(r['runs'])}",
+            format_pm(r["nees"], r["nees_se"], digits=2),
+            format_pm(r["coverage50"], r["coverage50_se"], digits=2),
+            format_pm(r["coverage90"], r["coverage90_se"], digits=2),
+            "—" if not math.isfinite(r["d"]) else f"{r['d']:.3g}",
+            "—" if is_ref or not math.isfinite(r["time_ratio_median"])
+            else f"{r['time_ratio_median']:.3g}",
+        ])
+    return head, rows
+
+
+def format_pm(mean: float, se: float, digits: int | None = None) -> str:
+    """``mean ± se`` with the precision two significant digits of ``se`` call for (or
+    ``digits`` decimals); ``—`` for a missing mean, the mean alone for a missing error."""
+    if not math.isfinite(mean):
+        return "—"
+    if digits is None:
+        digits = _digits(se if math.isfinite(se) and se > 0 else abs(mean) * 1e-3)
+    text = f"{mean:.{digits}f}"
+    return f"{text} ± {se:.{digits}f}" if math.isfinite(se) else text
+
+
+def _pct(mean: float, se: float) -> str:
+    if not math.isfinite(mean):
+        return "—"
+    return f"{mean:+.1f} ± {se:.1f}" if math.isfinite(se) else f"{mean:+.1f}"
+
+
+def _digits(scale: float) -> int:
+    # Two significant digits of the standard error decide the printed precision.
+    if scale <= 0 or not math.isfinite(scale):
+        return 3
+    return max(0, min(8, 1 - math.floor(math.log10(scale))))
+
+
+def _calibration(sub: pd.DataFrame) -> dict[str, float]:
+    out: dict[str, float] = {}
+    lost = _column(sub, "lost").to_numpy()
+    lost = lost[np.isfinite(lost)]
+    p = float(lost.mean()) if lost.size else float("nan")
+    out["lost_rate"] = p
+    out["lost_rate_se"] = float(np.sqrt(p * (1.0 - p) / lost.size)) if lost.size else p
+    for col, name in (("nees_mean", "nees"), ("coverage50", "coverage50"),
+                      ("coverage90", "coverage90")):
+        out[name], out[f"{name}_se"] = mean_se(_column(sub, col))
+    return out
 
 
 def _xy(x, y) -> np.ndarray:

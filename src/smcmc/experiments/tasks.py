@@ -28,7 +28,11 @@ import numpy as np
 
 from smcmc import seeds
 from smcmc.filters import to_jsonable, track
+from smcmc.metrics import lost_track, nees, position_coverage
 from smcmc.scenario import ScenarioConfig, simulate
+
+#: Credible levels of the stored coverages ``coverage50`` and ``coverage90``.
+COVERAGE_LEVELS = (0.5, 0.9)
 
 #: Stream name of a method's sampler: :mod:`smcmc.seeds` names streams 0..5, this one comes
 #: next, so no sampler path can coincide with a path that ``simulate`` or ``track`` uses.
@@ -105,7 +109,13 @@ def run_task(task: Task) -> dict[str, Any]:
         (``est_x``, ``est_y``, ``truth_x``, ``truth_y``), per-scan ``rmse`` and ``n_points``,
         ``mean_rmse``, ``subsample_fraction`` (D), ``likelihood_evaluations``,
         ``gradient_evaluations`` (or None), ``seconds`` (filtering loop only), one
-        ``acceptance_<move>`` per move type, and the ``options`` as used (JSON).
+        ``acceptance_<move>`` per move type, and the ``options`` as used (JSON). Calibration
+        (:mod:`smcmc.metrics`): per-scan ``nees`` of the 4-D state (``nan`` where a covariance
+        is singular) and its mean over scans ``nees_mean`` (singular scans left out),
+        ``coverage50`` and ``coverage90`` (fraction of scans whose true position lies in the
+        50 % and 90 % Gaussian credible ellipse), and ``lost``
+        (:func:`~smcmc.metrics.lost_track` with its defaults). Records written before these
+        existed lack them; :mod:`~smcmc.experiments.summary` reads them as missing.
     """
     config = ScenarioConfig.from_dict(task.scenario)
     scenario = simulate(config, seed=scenario_seed(task.seed, task.setting_index, task.run))
@@ -119,6 +129,11 @@ def run_task(task: Task) -> dict[str, Any]:
         **task.options,
     )
     grad = result.diagnostics.get("gradient_evaluations")
+    per_scan_nees = nees(result.estimates, result.covariances, scenario.truth)
+    covered = position_coverage(
+        result.estimates, result.covariances, scenario.truth, levels=COVERAGE_LEVELS
+    )
+    finite = per_scan_nees[np.isfinite(per_scan_nees)]
     record: dict[str, Any] = {
         "study_hash": task.study_hash,
         "setting_index": task.setting_index,
@@ -139,6 +154,11 @@ def run_task(task: Task) -> dict[str, Any]:
         "truth_y": np.asarray(scenario.truth[:, 1], dtype=float),
         "rmse": np.asarray(result.rmse, dtype=float),
         "n_points": np.asarray(result.n_points, dtype=np.int64),
+        "nees": np.asarray(per_scan_nees, dtype=float),
+        "nees_mean": float(finite.mean()) if finite.size else float("nan"),
+        "coverage50": float(covered[0].mean()),
+        "coverage90": float(covered[1].mean()),
+        "lost": bool(lost_track(result.estimates, scenario.truth, config.meas_cov)),
         "options": json.dumps(to_jsonable(result.options), sort_keys=True),
     }
     for move, rate in sorted(result.acceptance.items()):
