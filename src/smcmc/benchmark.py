@@ -76,6 +76,7 @@ _ABLATE = {"delayed": False, "newton": 0, "kappa": 0.0, "settle": True, "strata"
 #: The suite, in the order of the table. The "means" rows add one piece at a time.
 CONFIGS: tuple[BenchConfig, ...] = (
     _cfg("standard", "standard", "full-data sequential MCMC (Algorithm 1), current terms cached"),
+    _cfg("laplace", "laplace", "iterated Gaussian (Laplace) filter: the cheap rival, no samples"),
     _cfg("bootstrap", "bootstrap", "our bootstrap particle filter, 500 particles",
          n_particles=500),
     _cfg("particles-bootstrap", "particles", "bootstrap PF of the `particles` library, 500 "

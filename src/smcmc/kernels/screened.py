@@ -180,6 +180,10 @@ def screened_scan(
         splits (two).
     expansions : number of expansions.
     disagreements : (2,) audited decisions that differ from the exact one on the full data.
+    guard_state : :data:`GUARD_NONE`, :data:`GUARD_BIMODAL`, :data:`GUARD_FEW_POINTS` or
+        :data:`GUARD_STAGE2` (module docstring).
+    window_passes, window_accepts : screened-in proposals of burn-in's first half, and how many
+        of them the second stage accepted: what the guard's acceptance test saw.
     """
     m = zx.shape[0]
     kept = np.empty((n_iter - n_burn, 4))
