@@ -7,21 +7,30 @@ The main CLI registers them::
     p.set_defaults(run=run_experiment)
 
 Errors are raised as one-line ``ValueError``; the main CLI prints ``smcmc: error: ...`` and
-exits with code 2.
+exits with code 2 (so does a run refused because another run holds the folder). What the
+folder's check finds (files moved aside, failed tasks, damaged files a report did not count)
+is printed on stderr, one ``smcmc: warning: ...`` line per file (at most
+:data:`LISTED_PROBLEMS`, then a count); the exit code stays 0.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import shlex
+import sys
+from collections.abc import Sequence
 from pathlib import Path
 
-from smcmc.experiments.report import write_report
+from smcmc.experiments import store
+from smcmc.experiments.report import build_report
 from smcmc.experiments.runner import run_study
 from smcmc.experiments.study import builtin_studies, load_study
 
 #: Default results root: ``results/<study>`` (``results/<study>-quick`` for --quick).
 RESULTS_ROOT = Path("results")
+#: Problems printed one a line; the rest are counted.
+LISTED_PROBLEMS = 10
 
 
 def add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,6 +56,20 @@ def add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
         "says): a smoke test, not the paper",
     )
     parser.add_argument("--seed", type=int, help="root seed (default: the study's)")
+    parser.add_argument(
+        "--wait",
+        type=_seconds,
+        default=0.0,
+        metavar="SECONDS",
+        help="if another run is writing into the folder, wait for it up to SECONDS ('inf': "
+        "as long as it takes), then compute what is still missing (default: refuse at once)",
+    )
+    parser.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="recompute tasks whose records have non-finite summaries (kept by default: a "
+        "rerun reproduces them exactly, unless the code changed)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -71,11 +94,28 @@ def run_experiment(args: argparse.Namespace) -> int:
         quick=args.quick,
         progress=not args.no_progress,
         command=_command(args, out, study.seed),
+        wait=args.wait,
+        retry_failed=args.retry_failed,
     )
-    report = write_report(out)
+    if summary.moved_aside:
+        _warn(
+            [f"{p.line()}; moved into {store.DAMAGED_DIR}/ and recomputed"
+             for p in summary.moved_aside],
+            f"{len(summary.moved_aside)} task file(s) moved into {out / store.DAMAGED_DIR} "
+            "and recomputed",
+        )
+    if summary.failed:
+        _warn(
+            [p.line() for p in summary.failed],
+            f"{len(summary.failed)} task(s) failed (non-finite summary); kept, counted and "
+            "left out of the report's numbers (--retry-failed recomputes them)",
+        )
+    report = build_report(out)
+    _warn_report(report, healed=True)
+    failed = f", {len(summary.failed)} failed" if summary.failed else ""
     print(
         f"{summary.computed} task(s) computed, {summary.skipped} already done, "
-        f"of {summary.total}; report: {report}"
+        f"of {summary.total}{failed}; report: {report.path}"
     )
     return 0
 
@@ -86,9 +126,49 @@ def add_report_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_report(args: argparse.Namespace) -> int:
-    """Regenerate the figures and ``report.md`` of a results folder."""
-    print(write_report(args.dir))
+    """Regenerate the figures and ``report.md`` of a results folder; warn (stderr) about each
+    failed, damaged or misplaced task file it found."""
+    report = build_report(args.dir)
+    _warn_report(report, healed=False)
+    print(report.path)
     return 0
+
+
+def _warn_report(report, healed: bool) -> None:
+    if report.problems:
+        # After a run, a problem left means a file appeared or changed while it ran.
+        _warn(
+            [p.line() for p in report.problems],
+            f"{len(report.problems)} task file(s) damaged or misplaced, not counted in the "
+            "report; the next `smcmc experiment` run into this folder moves them into "
+            f"{store.DAMAGED_DIR}/ and recomputes them",
+        )
+    if report.failed and not healed:
+        _warn(
+            [p.line() for p in report.failed],
+            f"{len(report.failed)} task(s) failed (non-finite summary); counted apart and left "
+            "out of the report's numbers",
+        )
+
+
+def _warn(lines: Sequence[str], head: str) -> None:
+    """``smcmc: warning: head``, then one line per item (at most :data:`LISTED_PROBLEMS`)."""
+    print(f"smcmc: warning: {head}:", file=sys.stderr)
+    for line in lines[:LISTED_PROBLEMS]:
+        print(f"smcmc: warning:   {line}", file=sys.stderr)
+    if len(lines) > LISTED_PROBLEMS:
+        print(f"smcmc: warning:   ... and {len(lines) - LISTED_PROBLEMS} more (see report.md)",
+              file=sys.stderr)
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds >= 0 or 'inf', got {text!r}")
+    return value
 
 
 def _command(args: argparse.Namespace, out: Path, seed: int) -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -10,17 +11,46 @@ import pandas as pd
 from smcmc.experiments import store
 from smcmc.experiments.plots import plot_study
 from smcmc.experiments.study import QUICK_LABEL
-from smcmc.experiments.summary import format_pm, summary_table, sweep_rows
+from smcmc.experiments.summary import finite_rows, format_pm, runs_cell, summary_table, sweep_rows
 from smcmc.io import atomic_write
 
 FIGURES_DIR = "figures"
 REPORT_FILE = "report.md"
 
 
+#: Problems listed by name in ``report.md``; the rest are counted.
+LISTED_PROBLEMS = 50
+
+
+@dataclass(frozen=True)
+class Report:
+    """What :func:`build_report` wrote and found.
+
+    Attributes
+    ----------
+    path : Path
+        ``report.md``.
+    problems : tuple of TaskProblem
+        Damaged and misplaced task files, not counted in the report.
+    failed : tuple of TaskProblem
+        Tasks whose summaries are not finite, counted as failed and left out of the numbers.
+    legacy : int
+        Verified task files without an identity stamp.
+    """
+
+    path: Path
+    problems: tuple[store.TaskProblem, ...]
+    failed: tuple[store.TaskProblem, ...]
+    legacy: int
+
+
 def write_report(out_dir: str | Path) -> Path:
     """Write ``out_dir/figures/<study>.png`` and ``out_dir/report.md`` from the finished tasks.
 
-    Works on a partly finished folder too (the report says how many tasks are missing).
+    Works on a partly finished folder too (the report says how many tasks are missing), and on
+    a damaged one: every task file is verified (:func:`~smcmc.experiments.store.scan_tasks`);
+    damaged and misplaced ones are not counted, failed tasks are counted apart, and the report
+    lists both. Nothing under ``tasks/`` is changed (the next run heals the folder).
 
     Returns
     -------
@@ -32,23 +62,35 @@ def write_report(out_dir: str | Path) -> Path:
     ValueError
         If ``out_dir`` is not a results folder.
     """
+    return build_report(out_dir).path
+
+
+def build_report(out_dir: str | Path) -> Report:
+    """:func:`write_report`, returning also the problems it found."""
     out = Path(out_dir)
     meta = store.read_study_json(out)
-    df = store.load_results(out)
+    scan = store.scan_tasks(out, meta["parameters"], meta["hash"])
+    df = scan.records
     params = meta["parameters"]
     methods = [m["label"] for m in params["methods"]]
     reference = params["reference"]
     figure = out / FIGURES_DIR / f"{meta['name']}.png"
-    plot_study(df, meta, figure)
+    plot_study(df[finite_rows(df)] if len(df) else df, meta, figure)
     table = summary_table(df, methods, reference)
-    text = render(meta, df, table, figure.relative_to(out).as_posix())
+    text = render(meta, df, table, figure.relative_to(out).as_posix(), scan=scan)
     path = out / REPORT_FILE
     atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
-    return path
+    return Report(path, scan.problems, scan.failed, scan.legacy)
 
 
-def render(meta: dict[str, Any], df: pd.DataFrame, table: pd.DataFrame, figure: str) -> str:
-    """The Markdown text of the report."""
+def render(
+    meta: dict[str, Any],
+    df: pd.DataFrame,
+    table: pd.DataFrame,
+    figure: str,
+    scan: store.FolderScan | None = None,
+) -> str:
+    """The Markdown text of the report; ``scan`` adds what the folder's check found."""
     params = meta["parameters"]
     methods = [m["label"] for m in params["methods"]]
     reference = params["reference"]
@@ -70,6 +112,9 @@ def render(meta: dict[str, Any], df: pd.DataFrame, table: pd.DataFrame, figure: 
         + ("" if expected == meta["runs"] * len(settings) * len(methods)
            else ", some methods on some settings only") + ").",
         "",
+    ]
+    lines += _integrity_lines(scan)
+    lines += [
         "Command:",
         "",
         "```",
@@ -122,7 +167,49 @@ def render(meta: dict[str, Any], df: pd.DataFrame, table: pd.DataFrame, figure: 
     n_inv = len(meta.get("invocations", []))
     if n_inv > 1:
         lines += ["", f"Results were computed over {n_inv} invocations; versions of the last."]
+    lines += _problem_lines(scan)
     return "\n".join(lines) + "\n"
+
+
+def _integrity_lines(scan: store.FolderScan | None) -> list[str]:
+    """Paragraphs under "Finished tasks" on failed, damaged and legacy task files."""
+    if scan is None:
+        return []
+    lines = []
+    if scan.failed:
+        lines += [
+            f"**{len(scan.failed)} task(s) failed**: their records have non-finite summaries "
+            "(RMSE, D, evaluations or time); they count as finished but are left out of every "
+            "number below (`runs` counts the others), and are listed under Problems.",
+            "",
+        ]
+    if scan.problems:
+        lines += [
+            f"**{len(scan.problems)} task file(s) damaged or misplaced**, not counted: the next "
+            f"`smcmc experiment` run into this folder moves them into `{store.DAMAGED_DIR}/` and "
+            "recomputes them. Listed under Problems.",
+            "",
+        ]
+    if scan.legacy:
+        lines += [
+            f"{scan.legacy} task file(s) predate identity stamps: verified against their names "
+            "and the study hash through their records' columns, without page checksums.",
+            "",
+        ]
+    return lines
+
+
+def _problem_lines(scan: store.FolderScan | None) -> list[str]:
+    if scan is None or not (scan.failed or scan.problems):
+        return []
+    every = [*scan.failed, *scan.problems]
+    lines = ["", "## Problems", ""]
+    lines += [
+        f"- `{store.TASKS_DIR}/{p.name}`: {p.kind}: {p.reason}" for p in every[:LISTED_PROBLEMS]
+    ]
+    if len(every) > LISTED_PROBLEMS:
+        lines.append(f"- … and {len(every) - LISTED_PROBLEMS} more.")
+    return lines
 
 
 def _results_table(table, settings, methods, reference, others) -> list[str]:
@@ -134,7 +221,8 @@ def _results_table(table, settings, methods, reference, others) -> list[str]:
         rows = table[table["setting_index"] == s["index"]] if not table.empty else table
         by = {r["method"]: r for _, r in rows.iterrows()}
         runs = min((int(r["runs"]) for r in by.values()), default=0)
-        cells = [s["label"], str(runs)]
+        failed = sum(int(r.get("failed", 0)) for r in by.values())
+        cells = [s["label"], runs_cell(runs, failed)]
         cells += [format_pm(by[m]["rmse"], by[m]["rmse_se"]) if m in by else "—" for m in methods]
         for m in others:
             if m not in by:

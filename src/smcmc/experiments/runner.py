@@ -3,15 +3,31 @@
 Workers only compute (:func:`~smcmc.experiments.tasks.run_task`); this process writes each
 record the moment it arrives, so a Dask cluster's workers need no access to ``out_dir``, and
 killing the runner loses only the tasks in flight. Running the same call again computes only
-the tasks whose files are missing.
+the tasks that have no verified file.
+
+A run holds the folder's lock (:func:`~smcmc.experiments.store.lock_folder`) from before it
+reads the folder until its last record is written: a second run into the same folder is
+refused at once, or with ``wait`` queues behind the first and then computes only what is still
+missing, so no task is computed twice and every invocation record is kept. Under the lock, the
+run first moves damaged and misplaced task files aside (``damaged/``) and then recomputes them.
+
+Failed tasks (a record with a non-finite summary) are kept and not retried by default: a
+task's numbers depend only on its seeds, so a rerun reproduces the same record bit for bit.
+``retry_failed=True`` moves them aside and computes them again (after a change of the code).
+
+joblib workers watch their parent: when the runner dies, however it dies, they exit within a
+second (loky's own workers would idle on for its five-minute timeout, finishing their task
+first). Dask ``LocalCluster`` workers already exit with the process that started them.
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import shlex
 import sys
+import threading
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -43,6 +59,12 @@ class RunSummary:
     computed : int
         Tasks computed and written by this call.
     seconds : float
+    moved_aside : tuple of TaskProblem
+        Damaged and misplaced task files this call moved into ``damaged/`` (and recomputed),
+        and with ``retry_failed`` the failed ones.
+    failed : tuple of TaskProblem
+        Tasks of the folder whose records have non-finite summaries after this call (found
+        there or computed now).
     """
 
     out_dir: Path
@@ -51,6 +73,8 @@ class RunSummary:
     skipped: int
     computed: int
     seconds: float
+    moved_aside: tuple[store.TaskProblem, ...] = ()
+    failed: tuple[store.TaskProblem, ...] = ()
 
 
 def tasks_of(study: Study) -> list[Task]:
@@ -92,6 +116,8 @@ def run_study(
     *,
     command: str | None = None,
     connect_timeout: float = CONNECT_TIMEOUT,
+    wait: float = 0.0,
+    retry_failed: bool = False,
 ) -> RunSummary:
     """Run (or resume) a study, writing one Parquet file per finished task under ``out_dir``.
 
@@ -122,6 +148,12 @@ def run_study(
         The command line to record in ``study.json`` (default: this process's ``sys.argv``).
     connect_timeout : float
         Seconds to wait for ``scheduler``.
+    wait : float
+        Seconds to wait for another run that holds the folder (``math.inf``: until it ends);
+        0 (the default) refuses at once.
+    retry_failed : bool
+        Move the failed tasks' files aside and compute them again (by default they are kept:
+        rerunning reproduces them exactly).
 
     Returns
     -------
@@ -130,7 +162,8 @@ def run_study(
     Raises
     ------
     ValueError
-        Bad arguments, a folder of another study, or an unreachable scheduler (one line).
+        Bad arguments, a folder of another study, or an unreachable scheduler (one line);
+        :class:`~smcmc.experiments.store.FolderBusyError` if another run holds the folder.
     """
     start = time.perf_counter()
     if not isinstance(study, Study):
@@ -146,38 +179,98 @@ def run_study(
             )
         if backend != "joblib":
             raise ValueError(f"scheduler: give either a scheduler address or backend={backend!r}")
+    if isinstance(wait, bool) or not isinstance(wait, int | float) or not wait >= 0:
+        raise ValueError(f"wait must be a number of seconds >= 0, got {wait!r}")
     if quick:
         study = study.quick_preset()
     if runs is not None:
         study = study.replace(runs=runs)
     out = Path(out_dir)
     store.check_folder(out, study)  # refuse before connecting to anything or writing
+    cmd = command if command is not None else shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
+    where = f"scheduler {scheduler}" if scheduler else backend
+    client = _connect(scheduler, connect_timeout) if scheduler is not None else None
+    try:
+        with store.lock_folder(out, wait=wait, command=cmd):
+            return _run_locked(
+                study, out, backend, jobs, client, where, cmd, progress, retry_failed, start
+            )
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _run_locked(
+    study: Study,
+    out: Path,
+    backend: str,
+    jobs: int,
+    client,
+    where: str,
+    cmd: str,
+    progress: bool,
+    retry_failed: bool,
+    start: float,
+) -> RunSummary:
+    """The part of :func:`run_study` that reads and writes the folder, under its lock."""
+    store.check_folder(out, study)  # again: another run may have made it while we waited
+    store.remove_temporaries(out)
+    scan = store.scan_tasks(out, study.parameters(), study.hash, records=False)
+    retried = scan.failed if retry_failed else ()
+    moves = store.quarantine(out, [*scan.problems, *retried])
+    moved = {m["file"] for m in moves}
+    moved_aside = tuple(
+        p for p in (*scan.problems, *retried) if f"{store.TASKS_DIR}/{p.name}" in moved
+    )
+    done = scan.keys - {p.key for p in moved_aside}
+    kept_failed = [p for p in scan.failed if p not in moved_aside]
     grid = tasks_of(study)
-    done = store.completed(out)
     todo = [t for t in grid if t.key not in done]
     # Big tasks first: the pool's last minutes are then spent on small ones, not one straggler.
     todo.sort(key=lambda t: (-t.cost, t.key))
-    where = f"scheduler {scheduler}" if scheduler else backend
-    with _executor(backend, jobs, scheduler, connect_timeout, bool(todo)) as execute:
-        invocation = {
-            "backend": where,
-            "jobs": jobs,
-            "argv": list(sys.argv),
-            "versions": store.versions(),
-        }
-        cmd = (
-            command if command is not None else shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
+    invocation = {
+        "backend": where,
+        "jobs": jobs,
+        "argv": list(sys.argv),
+        "versions": store.versions(),
+    }
+    if moves:
+        invocation["moved_aside"] = moves
+    meta = store.write_study_json(out, study, cmd, invocation)
+    invocation_id = meta["invocations"][-1]["id"]
+    computed = 0
+    new_failed: list[store.TaskProblem] = []
+    try:
+        with _executor(backend, jobs, client, bool(todo)) as execute:
+            with _progress(len(grid), len(grid) - len(todo), study.name, progress) as bar:
+                for record in execute(todo):
+                    path = store.write_task(out, record)
+                    computed += 1
+                    bad = store.non_finite(record)
+                    if bad:
+                        key = (record["setting_index"], record["run"], record["method"])
+                        new_failed.append(store.TaskProblem(
+                            path.name, "failed", "non-finite " + ", ".join(bad), key
+                        ))
+                    bar.update(1)
+    finally:
+        failed = sorted([*kept_failed, *new_failed], key=lambda p: p.name)
+        store.finish_invocation(
+            out,
+            invocation_id,
+            computed=computed,
+            complete=computed == len(todo),
+            failed=[p.name for p in failed],
         )
-        store.write_study_json(out, study, cmd, invocation)
-        store.remove_temporaries(out)
-        computed = 0
-        with _progress(len(grid), len(grid) - len(todo), study.name, progress) as bar:
-            for record in execute(todo):
-                store.write_task(out, record)
-                computed += 1
-                bar.update(1)
     return RunSummary(
-        out, study, len(grid), len(grid) - len(todo), computed, time.perf_counter() - start
+        out,
+        study,
+        len(grid),
+        len(grid) - len(todo),
+        computed,
+        time.perf_counter() - start,
+        moved_aside=moved_aside,
+        failed=tuple(failed),
     )
 
 
@@ -201,14 +294,10 @@ def _progress(total: int, initial: int, name: str, enabled: bool):
 
 
 @contextlib.contextmanager
-def _executor(backend: str, jobs: int, scheduler: str | None, timeout: float, needed: bool):
+def _executor(backend: str, jobs: int, client, needed: bool):
     """Yield a function mapping tasks to an iterator of records in completion order."""
-    if scheduler is not None:
-        client = _connect(scheduler, timeout)
-        try:
-            yield lambda tasks: _dask_map(client, tasks)
-        finally:
-            client.close()
+    if client is not None:
+        yield lambda tasks: _dask_map(client, tasks)
     elif backend == "dask-local" and needed:
         from distributed import Client, LocalCluster
 
@@ -219,11 +308,11 @@ def _executor(backend: str, jobs: int, scheduler: str | None, timeout: float, ne
             dashboard_address=":0",
             silence_logs=logging.ERROR,
         )
-        client = Client(cluster)
+        local = Client(cluster)
         try:
-            yield lambda tasks: _dask_map(client, tasks)
+            yield lambda tasks: _dask_map(local, tasks)
         finally:
-            client.close()
+            local.close()
             cluster.close()
     elif backend == "joblib" and jobs > 1 and needed:
         yield lambda tasks: _joblib_map(tasks, jobs)
@@ -239,8 +328,50 @@ def _serial_map(tasks: Iterable[Task]) -> Iterator[dict[str, Any]]:
 def _joblib_map(tasks: list[Task], jobs: int) -> Iterator[dict[str, Any]]:
     from joblib import Parallel, delayed
 
-    parallel = Parallel(n_jobs=jobs, backend="loky", return_as="generator_unordered")
+    parallel = Parallel(
+        n_jobs=jobs,
+        backend="loky",
+        return_as="generator_unordered",
+        initializer=exit_with_parent,
+        initargs=(os.getpid(),),
+    )
     yield from parallel(delayed(run_task)(t) for t in tasks)
+
+
+#: Seconds between two looks of a worker at its parent (see :func:`exit_with_parent`).
+PARENT_POLL = 0.25
+
+
+def exit_with_parent(parent_pid: int, interval: float = PARENT_POLL) -> None:
+    """Worker initializer: a daemon thread ends this process (``os._exit``) as soon as the
+    process ``parent_pid`` that started it is gone.
+
+    A loky worker otherwise outlives a killed parent: it finishes its task, then idles until
+    loky's timeout (300 s). Here it exits within ``interval`` plus the longest stretch of
+    compiled code that holds the GIL (one scan of one task). The test is ``os.getppid()``
+    changing (the orphan is re-parented), which no reuse of the parent's pid can fool; if the
+    worker's parent is not ``parent_pid`` to begin with, ``parent_pid``'s liveness is polled
+    instead.
+    """
+    direct = os.getppid() == parent_pid
+
+    def gone() -> bool:
+        if direct:
+            return os.getppid() != parent_pid
+        try:
+            os.kill(parent_pid, 0)
+        except ProcessLookupError:
+            return True
+        except PermissionError:
+            return False
+        return False
+
+    def watch() -> None:
+        while not gone():
+            time.sleep(interval)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="smcmc-exit-with-parent", daemon=True).start()
 
 
 def _dask_map(client, tasks: list[Task]) -> Iterator[dict[str, Any]]:

@@ -7,6 +7,10 @@ of a paired comparison; so is the relative RMSE difference.
 
 Task records written before a metric existed (the calibration columns ``nees_mean``,
 ``coverage50``, ``coverage90``, ``lost``) simply lack it: the table shows ``nan`` there.
+
+A run whose summaries (:data:`FINITE_SUMMARIES`) are not all finite is a *failed* run: it is
+counted (column ``failed``) and left out of every mean, error and paired comparison, so that
+``runs`` is always the number of runs behind the numbers of its row.
 """
 
 from __future__ import annotations
@@ -17,6 +21,19 @@ import numpy as np
 import pandas as pd
 
 from smcmc.metrics import position_rmse
+
+#: Summaries of a task record that a usable run has finite (a ``nan`` NEES is not a failure:
+#: it marks a singular covariance, see :mod:`smcmc.metrics`).
+FINITE_SUMMARIES = ("mean_rmse", "subsample_fraction", "likelihood_evaluations", "seconds")
+
+
+def finite_rows(df: pd.DataFrame) -> pd.Series:
+    """Boolean mask of the rows whose :data:`FINITE_SUMMARIES` (those present) are finite."""
+    ok = pd.Series(True, index=df.index)
+    for col in FINITE_SUMMARIES:
+        if col in df:
+            ok &= np.isfinite(pd.to_numeric(df[col], errors="coerce").astype(float))
+    return ok
 
 
 def mean_se(values) -> tuple[float, float]:
@@ -85,7 +102,7 @@ def _wide(df: pd.DataFrame, column: str) -> pd.DataFrame:
 def summary_table(df: pd.DataFrame, methods: list[str], reference: str) -> pd.DataFrame:
     r"""One row per (setting, method): runs, RMSE, D, evaluation and time ratios, calibration.
 
-    Columns: ``setting_index, setting, method, runs, rmse, rmse_se, rmse_paper, d, d_se,
+    Columns: ``setting_index, setting, method, runs, failed, rmse, rmse_se, rmse_paper, d, d_se,
     eval_ratio, eval_ratio_se, time_ratio, time_ratio_se``; ``rmse`` is the mean over runs of
     each run's mean-over-scans RMSE, ``rmse_paper`` the mean over scans of
     :func:`rmse_per_step`. Ratios are ``nan`` for the reference itself.
@@ -96,11 +113,18 @@ def summary_table(df: pd.DataFrame, methods: list[str], reference: str) -> pd.Da
     target, binomial error :math:`\sqrt{p(1-p)/n}`), ``nees, nees_se`` (mean over runs of each
     run's mean NEES; 4 when calibrated), ``coverage50, coverage50_se, coverage90,
     coverage90_se`` (mean over runs of each run's fraction of covered scans; the level when
-    calibrated). Every mean is over all runs, lost ones included.
+    calibrated). Every mean is over all runs, lost ones included. ``runs`` counts the runs
+    with finite summaries, ``failed`` the others (:func:`finite_rows`), which no statistic
+    includes: neither their own method's nor, in paired comparisons, the other method's run
+    on the same scenario.
     """
     rows = []
     if df.empty:
         return pd.DataFrame(rows)
+    labels = df.drop_duplicates("setting_index").set_index("setting_index")["setting"]
+    ok = finite_rows(df)
+    n_failed = df[~ok].groupby(["setting_index", "method"]).size()
+    df = df[ok]
     ratios = {
         (col, m): paired_ratio(df, col, m, reference)
         for col in ("likelihood_evaluations", "seconds")
@@ -108,11 +132,11 @@ def summary_table(df: pd.DataFrame, methods: list[str], reference: str) -> pd.Da
         if m != reference
     }
     rmse_wide = _wide(df, "mean_rmse")
-    labels = df.drop_duplicates("setting_index").set_index("setting_index")["setting"]
     for s, label in labels.sort_index().items():
         for m in methods:
             sub = df[(df["setting_index"] == s) & (df["method"] == m)]
-            if sub.empty:
+            failed = int(n_failed.get((s, m), 0))
+            if sub.empty and not failed:
                 continue
             rmse, rmse_se = mean_se(sub["mean_rmse"])
             d, d_se = mean_se(sub["subsample_fraction"])
@@ -121,12 +145,15 @@ def summary_table(df: pd.DataFrame, methods: list[str], reference: str) -> pd.Da
                 "setting": label,
                 "method": m,
                 "runs": len(sub),
+                "failed": failed,
                 "rmse": rmse,
                 "rmse_se": rmse_se,
                 # Per-step RMSE needs the per-scan estimates, which summary rows (the bench's
                 # raw.csv) do not carry.
                 "rmse_paper": (
-                    float(np.mean(rmse_per_step(df, s, m))) if "est_x" in df else float("nan")
+                    float(np.mean(rmse_per_step(df, s, m)))
+                    if "est_x" in df and not sub.empty
+                    else float("nan")
                 ),
                 "d": d,
                 "d_se": d_se,
@@ -190,7 +217,7 @@ def sweep_rows(
         rows.append([
             str(r["setting"]),
             str(r["method"]),
-            str(int(r["runs"])),
+            runs_cell(int(r["runs"]), _failed(r)),
             format_pm(r["rmse"], r["rmse_se"]),
             "(reference)" if is_ref else _pct(r["rmse_diff_pct"], r["rmse_diff_pct_se"]),
             "—" if not math.isfinite(lost) else f"{round(lost * r['runs']):d}/{int(r['runs'])}",
@@ -202,6 +229,16 @@ def sweep_rows(
             else f"{r['time_ratio_median']:.3g}",
         ])
     return head, rows
+
+
+def runs_cell(runs: int, failed: int) -> str:
+    """``runs``, or ``runs (+failed failed)`` when some runs failed."""
+    return f"{runs} (+{failed} failed)" if failed else str(runs)
+
+
+def _failed(row) -> int:
+    val = row.get("failed", 0)
+    return int(val) if val is not None and math.isfinite(float(val)) else 0
 
 
 def format_pm(mean: float, se: float, digits: int | None = None) -> str:
