@@ -148,9 +148,13 @@ def test_truth_follows_the_motion_model():
 
 
 def test_truth_rejection_gives_up_with_a_named_error():
-    # A 1 x 1 region cannot hold a trajectory 5 sd inside it: every attempt is rejected.
-    with pytest.raises(ValueError, match="initial_state"):
+    # A 1 x 1 region cannot hold a trajectory 5 sd inside it: refused before any attempt, naming
+    # the measurement covariance and the area.
+    with pytest.raises(ValueError, match=r"meas_cov.*clutter_area"):
         simulate(ScenarioConfig(clutter_area=1.0, initial_state=[0.0, 0.0, 0.0, 0.0]), seed=0)
+    # Process noise that carries every trajectory out of the region: every attempt is rejected.
+    with pytest.raises(ValueError, match=r"initial_state.*sigma_x 100"):
+        simulate(ScenarioConfig(sigma_x=100.0), seed=0)
 
 
 def _assert_same_scenario(a, b):

@@ -52,8 +52,13 @@ def greater_than_one(name: str, value: Any) -> float:
     return x
 
 
+#: The largest integer accepted anywhere: the compiled kernels hold counts in int64.
+MAX_INT = int(np.iinfo(np.int64).max)
+
+
 def positive_int(name: str, value: Any) -> int:
-    """Return ``value`` as an int >= 1 (booleans and non-integral floats are rejected)."""
+    """Return ``value`` as an int in ``[1, 2^63 - 1]`` (booleans and non-integral floats are
+    rejected)."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         if isinstance(value, (float, np.floating)) and float(value).is_integer():
             value = int(value)
@@ -61,15 +66,22 @@ def positive_int(name: str, value: Any) -> int:
             raise ValueError(f"{name} must be a positive integer, got {value!r}")
     if value < 1:
         raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
+    return _int64(name, value)
 
 
 def nonnegative_int(name: str, value: Any) -> int:
-    """Return ``value`` as an int >= 0 (integral floats accepted, booleans rejected)."""
+    """Return ``value`` as an int in ``[0, 2^63 - 1]`` (integral floats accepted, booleans
+    rejected)."""
     if isinstance(value, (float, np.floating)) and float(value).is_integer():
         value = int(value)
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
         raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
+    return _int64(name, value)
+
+
+def _int64(name: str, value: Any) -> int:
+    if value > MAX_INT:
+        raise ValueError(f"{name} must be at most 2^63 - 1 = {MAX_INT}, got {value!r}")
     return int(value)
 
 
@@ -113,11 +125,19 @@ def spd_matrix(name: str, value: Any, dim: int) -> np.ndarray:
     scale = max(1.0, float(np.max(np.abs(arr))))
     if not np.allclose(arr, arr.T, rtol=0.0, atol=1e-10 * scale):
         raise ValueError(f"{name} must be symmetric")
-    arr = 0.5 * (arr + arr.T)
+    with np.errstate(over="ignore"):
+        sym = 0.5 * (arr + arr.T)
+    if not np.all(np.isfinite(sym)):
+        # arr + arr.T overflowed; halving first gives the same bits wherever it did not.
+        sym = 0.5 * arr + 0.5 * arr.T
+    arr = sym
     try:
-        np.linalg.cholesky(arr)
+        with np.errstate(all="ignore"):
+            chol = np.linalg.cholesky(arr)
     except np.linalg.LinAlgError:
         raise ValueError(f"{name} must be positive definite") from None
+    if not np.all(np.isfinite(chol)):
+        raise ValueError(f"{name}: its Cholesky factor is not finite in floating point")
     arr.setflags(write=False)
     return arr
 

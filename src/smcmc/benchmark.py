@@ -33,7 +33,7 @@ import pandas as pd
 from numba import njit
 
 from smcmc import _validation as v
-from smcmc import seeds
+from smcmc import limits, seeds
 from smcmc.filters import to_jsonable, track
 from smcmc.io import atomic_write
 from smcmc.kernels.likelihood import loglik_sum
@@ -232,13 +232,14 @@ def run_suite(
     totals = [v.positive_float("totals", t) for t in totals]
     if not totals:
         raise ValueError("totals must not be empty")
+    _check_suite_memory(totals, n_seeds, n_steps, configs)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     _check_params(out, seed, n_steps, configs)
     path = out / "raw.csv"
-    rows = pd.read_csv(path).to_dict("records") if path.exists() else []
-    done = {(r["config"], float(r["total"]), int(r["seed"])) for r in rows}
     say = progress or (lambda s: None)
+    rows = _read_raw(path, MAIN_KEYS, "seed", say)
+    done = {(r["config"], float(r["total"]), int(r["seed"])) for r in rows}
     warm_up(configs)
     info = machine()
     for total in totals:
@@ -265,6 +266,85 @@ def run_suite(
                 say(f"{cfg.name} total={total:g} seed={index}: {row['seconds']:.3f} s, "
                     f"RMSE {row['mean_rmse']:.4f}")
     return pd.DataFrame(rows)
+
+
+#: Memory of one row of ``raw.csv`` while the suite runs: the row's dict, its share of the
+#: frame rebuilt to write the file after every row, and the parsed file of a resumed run.
+ROW_BYTES = 4096.0
+#: Memory of one task of a study suite before it runs (``smcmc.experiments.runner.Task``).
+TASK_BYTES = 1024.0
+#: Columns every complete row of the main suite's ``raw.csv`` has (and the ``machine_*`` ones,
+#: written last: a truncated row lacks them).
+MAIN_KEYS = ("config", "method", "total", "seed", "seconds")
+#: ... and of a study suite's.
+STUDY_KEYS = ("setting", "method", "run", "seconds")
+
+
+def _check_suite_memory(
+    totals: Sequence[float], n_seeds: int, n_steps: int, configs: Sequence[BenchConfig]
+) -> None:
+    """Refuse totals or seeds whose scenarios, runs or rows would not fit in memory."""
+    needs = []
+    for total in totals:
+        cfg = ScenarioConfig(
+            n_steps=n_steps, lambda_target=total / 5.0, lambda_clutter=4.0 * total / 5.0
+        )
+        sim = sum(n.nbytes for n in limits.simulation_needs(cfg))
+        rate = total
+        n_points = np.full(n_steps, limits.points_per_scan(rate))
+        runs = max(
+            sum(n.nbytes for n in limits.track_needs(
+                n_points, c.method, 500, 125, {"n_particles": 500, **c.options}
+            ))
+            for c in configs
+        )
+        needs.append(limits.Need(
+            "totals", f"{total:g} points a scan over {n_steps} scans", sim + runs
+        ))
+    worst = max(needs, key=lambda n: n.nbytes)
+    n_rows = float(len(totals)) * n_seeds * len(configs)
+    rows = limits.Need(
+        "seeds", f"{n_seeds:,} seeds x {len(totals)} totals x {len(configs)} configurations = "
+        f"{n_rows:,.0f} rows", n_rows * ROW_BYTES,
+    )
+    limits.check_memory("the suite", [worst, rows])
+
+
+def _read_raw(
+    path: Path, keys: Sequence[str], int_column: str, say: Callable[[str], None],
+    dtype: dict | None = None,
+) -> list[dict[str, Any]]:
+    """The complete rows of ``raw.csv`` (none if it does not exist).
+
+    A row that lacks one of ``keys`` or of the ``machine_*`` columns, written last, is
+    incomplete (a file truncated by a crash or a full disk): it is dropped, and so recomputed.
+    A file that cannot be parsed, or lacks the key columns, is an error naming it.
+    """
+    if not path.exists():
+        return []
+    try:
+        frame = pd.read_csv(path, dtype=dtype)
+    except pd.errors.EmptyDataError:
+        return []
+    except (ValueError, UnicodeDecodeError, OSError) as exc:
+        reason = " ".join(str(exc).split())
+        raise ValueError(
+            f"{path} could not be read ({reason}): move it away to start the suite afresh"
+        ) from None
+    missing = [k for k in keys if k not in frame.columns]
+    if missing:
+        raise ValueError(
+            f"{path} lacks column(s) {', '.join(missing)}: not the raw.csv of a suite; move it "
+            "away or use another folder"
+        )
+    needed = [*keys, *(c for c in frame.columns if str(c).startswith("machine_"))]
+    complete = frame[needed].notna().all(axis=1)
+    good = frame[complete].copy()
+    good[int_column] = good[int_column].astype(np.int64)
+    if not complete.all():
+        say(f"{path}: {int((~complete).sum())} incomplete row(s) dropped, to be recomputed")
+        _write_csv(good, path)
+    return good.to_dict("records")
 
 
 def _definition(cfg: BenchConfig) -> dict[str, Any]:
@@ -446,6 +526,11 @@ def run_study_suite(
             )
     if study.reference not in methods:
         methods.insert(0, study.reference)
+    n_tasks = float(len(all_cells)) * study.runs * len(all_methods)
+    limits.check_memory("the suite", [limits.Need(
+        "runs", f"{study.runs:,} runs x {len(all_cells)} cells x {len(all_methods)} methods = "
+        f"{n_tasks:,.0f} tasks", n_tasks * (TASK_BYTES + ROW_BYTES),
+    )])
     tasks = [
         t for t in tasks_of(study) if t.setting_label in cells and t.method_label in methods
     ]
@@ -455,9 +540,9 @@ def run_study_suite(
     path = out / "raw.csv"
     # Labels stay strings ("250", "1e3" and "4:1" are labels, not numbers).
     labels = {"setting": str, "method": str}
-    rows = pd.read_csv(path, dtype=labels).to_dict("records") if path.exists() else []
-    done = {(r["setting"], r["method"], int(r["run"])) for r in rows}
     say = progress or (lambda s: None)
+    rows = _read_raw(path, STUDY_KEYS, "run", say, dtype=labels)
+    done = {(r["setting"], r["method"], int(r["run"])) for r in rows}
     info = machine()
     for t in tasks:
         if (t.setting_label, t.method_label, t.run) in done:

@@ -12,6 +12,7 @@ import argparse
 import sys
 
 from smcmc import benchmark as b
+from smcmc.io import atomic_write, check_output_folder
 
 #: The quick preset: a smoke run of the suite's main rows in well under a minute.
 QUICK = {"totals": (500.0, 2500.0), "seeds": 2, "n_steps": 5,
@@ -104,7 +105,9 @@ def run_bench(args: argparse.Namespace) -> int:
     from smcmc.plotting import check_figure_path, plot_bench
 
     out = args.out or "bench-results"
-    figure = check_figure_path(f"{out}/time_per_scan.png")
+    # Every output is checked before the suite runs: a folder that takes files, a figure name.
+    check_output_folder(out, "--out")
+    figure = check_figure_path(f"{out}/time_per_scan.png", flag="--out")
     say = None if args.no_progress else (lambda s: print(s, file=sys.stderr, flush=True))
     seed = MAIN_DEFAULTS["seed"] if args.seed is None else args.seed
     audit_seeds = MAIN_DEFAULTS["audit_seeds"] if args.audit_seeds is None else args.audit_seeds
@@ -117,10 +120,7 @@ def run_bench(args: argparse.Namespace) -> int:
     slopes = b.slopes(summary)
     info = b.machine()
     floor = b.compiled_floor_ns()
-    summary.to_csv(f"{out}/summary.csv", index=False)
-    slopes.rename_axis("config").to_csv(f"{out}/slopes.csv")
-    title = f"{info['cores']} cores, {info['cpu']}"
-    plot_bench(figure, summary, slopes.to_dict(), title=title)
+    # The table first: a file that cannot be written must not take the results with it.
     print(b.format_table(summary, info))
     print()
     print("log-log slope of seconds per scan against M:")
@@ -129,8 +129,35 @@ def run_bench(args: argparse.Namespace) -> int:
     std = raw[raw["config"] == b.REFERENCE]
     per_term = 1e9 * std["seconds"].sum() / (std["evaluations_per_scan"] * n_steps).sum()
     print(f"compiled-loop floor: {floor:.1f} ns per term; standard sampler: {per_term:.1f} ns "
-          f"per term ({per_term / floor:.2f}x the floor)")
-    print(f"wrote {out}/raw.csv, summary.csv, slopes.csv, time_per_scan.png")
+          f"per term ({per_term / floor:.2f}x the floor)", flush=True)
+    title = f"{info['cores']} cores, {info['cpu']}"
+    return _write_outputs(out, [
+        ("summary.csv", lambda: _write_frame(f"{out}/summary.csv", summary, index=False)),
+        ("slopes.csv", lambda: _write_frame(
+            f"{out}/slopes.csv", slopes.rename_axis("config"), index=True)),
+        ("time_per_scan.png", lambda: plot_bench(figure, summary, slopes.to_dict(), title=title)),
+    ])
+
+
+def _write_frame(path: str, frame, index: bool) -> None:
+    atomic_write(path, lambda tmp: frame.to_csv(tmp, index=index))
+
+
+def _write_outputs(out: str, writers) -> int:
+    """Write each output (atomically), say which were written, and report the first that
+    failed as one line on stderr (exit code 2); the results are printed before."""
+    written, failed = ["raw.csv"], None
+    for name, write in writers:
+        try:
+            write()
+            written.append(name)
+        except (ValueError, OSError, MemoryError) as exc:
+            if failed is None:
+                failed = f"{out}/{name} could not be written ({' '.join(str(exc).split())})"
+    print(f"wrote {out}/{', '.join(written)}")
+    if failed is not None:
+        print(f"smcmc: error: {failed}; the results above are complete", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -151,11 +178,11 @@ def _run_study_bench(args: argparse.Namespace) -> int:
     if args.seeds is not None:
         study = study.replace(runs=args.seeds)
     out = args.out or f"bench-results-{study.name}" + ("-quick" if study.quick else "")
+    check_output_folder(out, "--out")
     say = None if args.no_progress else (lambda s: print(s, file=sys.stderr, flush=True))
     raw = b.run_study_suite(out, study, cells=args.cells, methods=args.configs, progress=say)
     order = [m.label for m in study.methods if m.label in set(raw["method"])]
     summary = summary_table(raw, order, study.reference)
-    summary.to_csv(f"{out}/summary.csv", index=False)
     if study.quick:
         print("QUICK PRESET: a smoke test of the pipeline, not the study's parameters")
     print(b.format_study_table(summary, study.reference, b.machine()))
@@ -165,7 +192,8 @@ def _run_study_bench(args: argparse.Namespace) -> int:
         f"process; ΔRMSE: paired difference to {study.reference} in % ± se; lost: runs with a "
         "position error above 5 sigma_z after scan 3; NEES: 4 when calibrated; cov50/cov90: "
         f"coverage of the 50/90 % position ellipses; time: median paired ratio to "
-        f"{study.reference}"
+        f"{study.reference}", flush=True
     )
-    print(f"wrote {out}/raw.csv, summary.csv")
-    return 0
+    return _write_outputs(out, [
+        ("summary.csv", lambda: _write_frame(f"{out}/summary.csv", summary, index=False)),
+    ])

@@ -7,7 +7,10 @@ call; its heavy imports belong inside its ``run`` function so that ``smcmc --hel
 
 Errors follow the house rule (``DESIGN.md``): a ``ValueError`` or ``OSError`` from anywhere, and
 every usage error, is printed as one line ``smcmc: error: <message>`` on stderr with exit code 2,
-never as a traceback.
+never as a traceback. Sizes are checked against the memory they imply before the work starts
+(:mod:`smcmc.limits`); a ``MemoryError`` that happens all the same is reported the same way.
+Output paths are checked before the work too, and a figure that fails after the work does not
+hide the results: they are printed first.
 """
 
 from __future__ import annotations
@@ -29,10 +32,12 @@ from typing import Any, NoReturn
 import numpy as np
 
 import smcmc
+from smcmc import limits
 from smcmc.filters import DEFAULT_N_PARTICLES, DEFAULT_PROPOSAL_VAR
 from smcmc.io import FORMATS as SCAN_FORMATS
-from smcmc.io import read_truth, truth_format, write_truth
+from smcmc.io import check_output_path, read_truth, truth_format, write_truth
 from smcmc.models import STATE_DIM
+from smcmc.scenario import check_simulation
 
 PROG = "smcmc"
 
@@ -127,6 +132,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.run(args))
     except (ValueError, OSError) as exc:
         print(f"{PROG}: error: {_one_line(str(exc))}", file=sys.stderr)
+        return EXIT_ERROR
+    except MemoryError as exc:
+        # The estimates of smcmc.limits keep requests within the memory limit; this is what is
+        # left when the machine has less free memory than the limit assumes.
+        limit, why = limits.memory_limit()
+        detail = f" ({_one_line(str(exc))})" if str(exc) else ""
+        print(
+            f"{PROG}: error: out of memory{detail}; the memory limit is "
+            f"{limits.format_bytes(limit)} ({why}): set {limits.ENV_VAR} lower or ask for less",
+            file=sys.stderr,
+        )
         return EXIT_ERROR
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
@@ -359,7 +375,13 @@ def _run_simulate(args: argparse.Namespace) -> int:
         truth_format(truth_out, "--truth-out")
         if truth_out.resolve() == out.resolve():
             raise ValueError("--truth-out must differ from --out")
-    scenario = smcmc.simulate(smcmc.ScenarioConfig(**_scenario_given(args)), args.seed)
+    config = smcmc.ScenarioConfig(**_scenario_given(args))
+    check_output_path(out, "--out")
+    if truth_out is not None:
+        check_output_path(truth_out, "--truth-out")
+    # The simulation and the writing of its file, against the memory limit.
+    check_simulation(config, write=out.suffix.lower())
+    scenario = smcmc.simulate(config, args.seed)
     n_points = int(scenario.n_points.sum())
     what = f"{scenario.n_steps} scans ({n_points} points, seed {args.seed})"
     if out.suffix.lower() == ".npz":
@@ -800,11 +822,12 @@ def _run_track(args: argparse.Namespace) -> int:
     if args.plot is not None:
         from smcmc import plotting
 
-        # Fail on a bad figure name before the tracking, not after it.
-        plot_path = plotting.check_figure_path(args.plot)
+        # Fail on a bad figure name or an unwritable folder before the tracking, not after it.
+        plot_path = plotting.check_figure_path(args.plot, flag="--plot", writable=True)
     inp = _track_input(args)
     show = not args.no_progress and not args.json and sys.stderr.isatty()
     iters = _iteration_options(args)
+    _check_track_memory(inp, method_names, args, iters, plot=plot_path is not None)
     results = []
     for m in method_names:
         _warm_up(m, _method_options(m, args))
@@ -819,13 +842,12 @@ def _run_track(args: argparse.Namespace) -> int:
                     **inp.data,
                 )
             )
-    if plot_path is not None:
-        plotting.plot_result(plot_path, results[0], inp.scans)
+    # The results first: a figure that fails must not take them with it.
     if args.json:
         summary = results[0].summary()
         if args.compare:
             summary["compare"] = [r.summary() for r in results[1:]]
-        print(json.dumps(_json_ready(summary), default=str))
+        print(json.dumps(_json_ready(summary), default=str), flush=True)
     else:
         n_points = np.array([s.shape[0] for s in inp.scans])
         print(
@@ -841,9 +863,45 @@ def _run_track(args: argparse.Namespace) -> int:
                     f"{audit['decisions']} decisions differ from exact MH "
                     f"(fraction {audit['disagreement_fraction']:.4f}, delta {r.options['delta']})"
                 )
-        if plot_path is not None:
+        sys.stdout.flush()
+    if plot_path is not None:
+        try:
+            plotting.plot_result(plot_path, results[0], inp.scans)
+        except (ValueError, OSError, MemoryError) as exc:
+            reason = _one_line(str(exc)) or type(exc).__name__
+            print(
+                f"{PROG}: error: --plot: the figure {str(plot_path)!r} could not be written "
+                f"({reason}); the results above are complete",
+                file=sys.stderr,
+            )
+            return EXIT_ERROR
+        if not args.json:
             print(f"figure written to {plot_path}")
     return 0
+
+
+def _check_track_memory(
+    inp: _TrackInput, method_names: Sequence[str], args: argparse.Namespace,
+    iters: dict[str, Any], plot: bool,
+) -> None:
+    """Every method's run and the figure against the memory limit, before the first run.
+
+    The copies of the scans are freed after each run, so the largest counts; the results
+    (particles, per-move records) are kept side by side, so they add up.
+    """
+    n_points = [s.shape[0] for s in inp.scans]
+    n_iter = iters.get("n_iter", _track_default("n_iter"))
+    n_burn = iters.get("n_burn", _track_default("n_burn"))
+    data: list[limits.Need] = []
+    kept: list[limits.Need] = []
+    for m in method_names:
+        opts = {"n_particles": DEFAULT_N_PARTICLES, **_method_options(m, args)}
+        needs = limits.track_needs(n_points, m, n_iter, n_burn, opts)
+        scans = [n for n in needs if n.name == "scans"]
+        if sum(n.nbytes for n in scans) > sum(n.nbytes for n in data):
+            data = scans
+        kept += [n for n in needs if n.name != "scans"]
+    limits.check_memory("tracking", [*data, *kept, *(limits.plot_needs(n_points) if plot else [])])
 
 
 def _json_ready(val: Any) -> Any:

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from smcmc import _validation as v
-from smcmc import seeds
+from smcmc import limits, seeds
 from smcmc.kalman import kalman_scan
 from smcmc.kernels.pf import bootstrap_scan
 from smcmc.kernels.screened import (
@@ -245,6 +245,8 @@ def track(
         raise ValueError(f"n_burn must be < n_iter ({n_iter}), got {n_burn}")
     runner, validate = _METHODS[method]
     opts = validate(dict(options), problem)
+    # Sizes against the memory they imply (smcmc.limits), before anything is allocated.
+    limits.check_track(problem.n_points, method, n_iter, int(n_burn), opts)
     base = seeds.root(seed)
     tick = progress if progress is not None else (lambda k: None)
     start = time.perf_counter()
@@ -324,6 +326,7 @@ def make_problem(scenario, scans, model, prior_mean, prior_cov, truth, times) ->
         steps = np.diff(t)
         if np.any(steps <= 0):
             raise ValueError("times must be strictly increasing")
+        model.motion.check_intervals(steps, "times")
         dts[1:] = steps
     dts.setflags(write=False)
     # The model's constants and bounds are cached on first use and cost a scipy search: derive

@@ -13,14 +13,17 @@ from __future__ import annotations
 
 import json
 import os
+import tempfile
 import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from smcmc import _validation as v
+from smcmc import limits
 from smcmc.models import ConstantVelocity, PoissonClutterLikelihood, TrackingModel
 from smcmc.scenario import Scenario, ScenarioConfig
 
@@ -29,6 +32,9 @@ REQUIRED_COLUMNS = ("scan", "x", "y")
 #: Largest scan index accepted from a file: far beyond any real sequence, small enough that a
 #: typo (``1e30``) is an error rather than a request for that many empty scans.
 MAX_SCAN_INDEX = 10_000_000
+#: Empty scans a table may imply without ``n_scans``: at most as many as the scans with points,
+#: plus this allowance (see :func:`read_scans`).
+EMPTY_SCAN_ALLOWANCE = 10
 
 
 @dataclass(frozen=True)
@@ -74,17 +80,30 @@ def write_scans(
 def read_scans(path: str | Path, n_scans: int | None = None) -> ScanData:
     """Read scans written by :func:`write_scans` or by any tool producing the same columns.
 
+    The scans are ``0 .. max(scan)`` (or ``0 .. n_scans - 1``). A table cannot say that a scan
+    without points exists, so the empty scans it implies are its gaps; when they outnumber the
+    scans that hold points (beyond :data:`EMPTY_SCAN_ALLOWANCE`), a mistyped index is far more
+    likely than a sensor that saw nothing most of the time, and the file is refused unless
+    ``n_scans`` confirms the count (NPZ archives record it). One typo can thus at most double
+    the scans tracked, instead of adding any number of them.
+
     Raises
     ------
     ValueError
         Missing file, unknown suffix, missing columns, non-numeric or non-finite values,
-        negative or non-integral scan indices, or times that are not constant per scan and
-        increasing. The message names the file and the column.
+        negative or non-integral scan indices, a scan index that implies mostly empty scans,
+        times that are not constant per scan and increasing, or a file too large for the memory
+        limit (:mod:`smcmc.limits`). The message names the file and the column.
     """
     path = Path(path)
     fmt = _format(path)
     if not path.is_file():
         raise ValueError(f"scans file {str(path)!r} does not exist")
+    where = f"scans file {str(path)!r}"
+    if fmt == ".npz":
+        limits.check_npz_file(path, where)
+    else:
+        limits.check_table_file(path, fmt, where)
     try:
         if fmt == ".npz":
             with np.load(path, allow_pickle=False) as f:
@@ -164,6 +183,8 @@ def _from_columns(cols: dict, where: str, n_scans: int | None) -> ScanData:
         raise ValueError(f"{where}: column 'scan' holds {scan.max():g}, above {MAX_SCAN_INDEX}")
     idx = scan.astype(np.int64)
     t = int(idx.max()) + 1 if idx.size else 0
+    order = np.argsort(idx, kind="stable")
+    ordered = idx[order]
     if n_scans is not None:
         n = v.positive_int("n_scans", n_scans)
         if n < t:
@@ -171,10 +192,22 @@ def _from_columns(cols: dict, where: str, n_scans: int | None) -> ScanData:
                 f"n_scans ({n}) is smaller than the file's largest scan index + 1 ({t})"
             )
         t = n
+    elif t:
+        with_points = 1 + int(np.count_nonzero(np.diff(ordered)))
+        empty = t - with_points
+        if empty > max(with_points, EMPTY_SCAN_ALLOWANCE):
+            raise ValueError(
+                f"{where}: column 'scan' holds {t - 1}, which makes {t:,} scans of which "
+                f"{empty:,} have no points (only {with_points:,} do): a mistyped scan index? If "
+                f"those empty scans are meant, pass n_scans={t} (--n-steps {t} on the command "
+                "line)"
+            )
     if t == 0:
         raise ValueError(f"{where}: holds no points; pass n_scans to track empty scans")
-    order = np.argsort(idx, kind="stable")
-    bounds = np.searchsorted(idx[order], np.arange(t + 1))
+    limits.check_memory(
+        f"reading {where}", [limits.Need("scan", f"{t:,} scans", t * READ_BYTES_PER_SCAN)]
+    )
+    bounds = np.searchsorted(ordered, np.arange(t + 1))
     xy = np.column_stack([x, y])[order]
     scans = []
     for k in range(t):
@@ -195,6 +228,10 @@ def _from_columns(cols: dict, where: str, n_scans: int | None) -> ScanData:
         if np.any(np.diff(times) <= 0):
             raise ValueError(f"{where}: column 'time' must increase from scan to scan")
     return ScanData(tuple(scans), times)
+
+
+#: Memory of one scan read from a file (array objects and bounds; measured: 270 B).
+READ_BYTES_PER_SCAN = 320.0
 
 
 # Truth tables: columns x, y, vx, vy, one row per scan, optional 0-based scan column.
@@ -250,6 +287,7 @@ def read_truth(path: str | Path, flag: str = "truth") -> np.ndarray:
     where = f"{flag} {str(path)!r}"
     if not path.is_file():
         raise ValueError(f"{where}: file does not exist")
+    limits.check_table_file(path, fmt, where)
     try:
         frame = pd.read_csv(path) if fmt == ".csv" else pd.read_parquet(path)
     except Exception as exc:  # parsers raise many types; all mean "malformed file"
@@ -302,56 +340,207 @@ def save_scenario(path: str | Path, scenario: Scenario) -> None:
     atomic_write(path, lambda tmp: np.savez_compressed(tmp, **table, **extra))
 
 
+#: The fields of an archive's model record, in the order :func:`save_scenario` writes them.
+MODEL_FIELDS = ("dt", "sigma_x", "lambda_target", "lambda_clutter", "clutter_area", "meas_cov")
+
+
 def load_scenario(path: str | Path) -> Scenario:
-    """Read an archive written by :func:`save_scenario`."""
+    """Read an archive written by :func:`save_scenario`.
+
+    Every field is checked before it is used: the model record (a JSON object with exactly
+    :data:`MODEL_FIELDS`), ``prior_mean`` (4,), ``prior_cov`` (4, 4), and the optional
+    ``truth`` (T, 4), ``n_target`` (T,) and ``config`` record. A missing or mistyped field is a
+    ``ValueError`` naming the file and the field.
+    """
     path = Path(path)
     if path.suffix.lower() != ".npz" or not path.is_file():
         raise ValueError(f"scenario file {str(path)!r} must be an existing .npz file")
     data = read_scans(path)
+    where = str(path)
     try:
         with np.load(path, allow_pickle=False) as f:
-            model = json.loads(str(f["model"]))
-            prior_mean, prior_cov = f["prior_mean"], f["prior_cov"]
-            truth = f["truth"] if "truth" in f.files else None
-            n_target = f["n_target"] if "n_target" in f.files else None
-            config = (
-                ScenarioConfig.from_dict(json.loads(str(f["config"])))
-                if "config" in f.files
-                else None
+            fields = {k: np.asarray(f[k]) for k in f.files}
+    except Exception as exc:  # read_scans has read it: this is a race or a broken member
+        raise ValueError(f"scenario file {where!r} could not be read: {exc}") from None
+    missing = [k for k in ("model", "prior_mean", "prior_cov") if k not in fields]
+    if missing:
+        raise ValueError(
+            f"{where}: not a scenario archive (missing field(s) {', '.join(map(repr, missing))})"
+        )
+    t = len(data.scans)
+    model = _model_record(_json_field(fields, "model", where), where)
+    prior_mean = _array_field(fields, "prior_mean", (4,), where)
+    prior_cov = _array_field(fields, "prior_cov", (4, 4), where)
+    try:
+        prior_cov = v.spd_matrix("prior_cov", prior_cov, 4)
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+    truth = _array_field(fields, "truth", (t, 4), where) if "truth" in fields else None
+    n_target = None
+    if "n_target" in fields:
+        n_target = _array_field(fields, "n_target", (t,), where, kinds="iu")
+        if np.any(n_target < 0):
+            raise ValueError(f"{where}: field 'n_target' must hold non-negative counts")
+        n_target = n_target.astype(np.int64)
+    config = None
+    if "config" in fields:
+        record = _json_field(fields, "config", where)
+        if not isinstance(record, dict):
+            raise ValueError(
+                f"{where}: field 'config' must hold a record (a JSON object of scenario "
+                f"parameters), got {type(record).__name__}"
             )
-    except KeyError as exc:
-        raise ValueError(f"{path}: not a scenario archive (missing {exc})") from None
-    tm = TrackingModel(
-        ConstantVelocity(model["dt"], model["sigma_x"]),
-        PoissonClutterLikelihood(
-            model["lambda_target"],
-            model["lambda_clutter"],
-            model["clutter_area"],
-            model["meas_cov"],
-        ),
-    )
+        try:
+            config = ScenarioConfig.from_dict(record)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{where}: config record: {exc}") from None
     return Scenario(
-        model=tm,
+        model=model,
         scans=data.scans,
-        prior_mean=v.finite_array("prior_mean", prior_mean, (4,)),
-        prior_cov=v.spd_matrix("prior_cov", prior_cov, 4),
-        truth=None if truth is None else v.finite_array("truth", truth, (len(data.scans), 4)),
+        prior_mean=prior_mean,
+        prior_cov=prior_cov,
+        truth=truth,
         times=data.times,
         n_target=n_target,
         config=config,
     )
 
 
+def _json_field(fields: dict[str, np.ndarray], key: str, where: str) -> Any:
+    """The JSON record stored in field ``key`` as a 0-d string array."""
+    arr = fields[key]
+    if arr.ndim != 0 or arr.dtype.kind not in "US":
+        raise ValueError(
+            f"{where}: field {key!r} must hold a record (JSON text), got a {arr.dtype} array "
+            f"of shape {arr.shape}"
+        )
+    text = arr.item()
+    if isinstance(text, bytes):
+        text = text.decode("utf-8", errors="replace")
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(
+            f"{where}: field {key!r} is not valid JSON ({exc.msg} at character {exc.pos})"
+        ) from None
+
+
+def _model_record(record: Any, where: str) -> TrackingModel:
+    if not isinstance(record, dict):
+        raise ValueError(
+            f"{where}: field 'model' must hold a record (a JSON object of "
+            f"{', '.join(MODEL_FIELDS)}), got {type(record).__name__} {str(record)[:40]!r}"
+        )
+    missing = [k for k in MODEL_FIELDS if k not in record]
+    if missing:
+        raise ValueError(f"{where}: model record lacks field(s) {', '.join(missing)}")
+    unknown = sorted(set(record) - set(MODEL_FIELDS))
+    if unknown:
+        raise ValueError(f"{where}: model record has unknown field(s) {', '.join(unknown)}")
+    for key in MODEL_FIELDS[:-1]:
+        val = record[key]
+        if isinstance(val, bool) or not isinstance(val, (int, float)):
+            raise ValueError(
+                f"{where}: model record: field {key!r} must be a number, got {val!r}"
+            )
+    try:
+        return TrackingModel(
+            ConstantVelocity(record["dt"], record["sigma_x"]),
+            PoissonClutterLikelihood(
+                record["lambda_target"],
+                record["lambda_clutter"],
+                record["clutter_area"],
+                record["meas_cov"],
+            ),
+        )
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: model record: {exc}") from None
+
+
+def _array_field(
+    fields: dict[str, np.ndarray], key: str, shape: tuple[int, ...], where: str,
+    kinds: str = "iuf",
+) -> np.ndarray:
+    arr = fields[key]
+    if arr.dtype.kind not in kinds:
+        want = "integers" if kinds == "iu" else "numbers"
+        raise ValueError(f"{where}: field {key!r} must hold {want}, got dtype {arr.dtype}")
+    try:
+        return v.finite_array(key, arr, shape)
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+
+
 def atomic_write(path: str | Path, write: Callable[[Path], object]) -> None:
-    """Write to a temporary file in the same folder, then rename: no reader sees half a file."""
+    """Write to a temporary file in the same folder, then rename: no reader sees half a file.
+
+    An ``OSError`` (a folder that cannot be created or written, a full disk) names ``path``,
+    not the temporary file.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _naming_target(exc, path) from None
     # A name unique to this writer, so that concurrent writers of one folder never collide;
     # the suffix is kept because some writers (np.savez) choose the format by it.
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp{path.suffix}")
     try:
         write(tmp)
         tmp.replace(path)
+    except OSError as exc:
+        raise _naming_target(exc, path) from None
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        try:
+            if tmp.exists():
+                tmp.unlink()
+        except OSError:
+            pass
+
+
+def _naming_target(exc: OSError, path: Path) -> OSError:
+    """The same error (type and errno), its message naming ``path``."""
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    if exc.errno is None:
+        return OSError(f"cannot write {path}: {reason}")
+    return OSError(exc.errno, f"cannot write {path}: {reason}")
+
+
+def check_output_path(path: str | Path, flag: str) -> Path:
+    """Make sure a file can be written at ``path`` before any work is done for it.
+
+    The nearest existing folder on the way to ``path`` must be a folder in which a file can be
+    created (tried with a probe file, removed at once), and ``path`` must not be a folder.
+    Raises ``ValueError`` starting with ``flag`` and naming ``path``.
+    """
+    path = Path(path)
+    if path.name in ("", ".", "..") or path.is_dir():
+        raise ValueError(f"{flag}: {str(path)!r} is a folder, not a file name")
+    _check_folder(path.parent, flag, path)
+    return path
+
+
+def check_output_folder(path: str | Path, flag: str) -> Path:
+    """Make sure files can be written in the folder ``path`` (which may not exist yet)."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{flag}: {str(path)!r} exists and is not a folder")
+    _check_folder(path, flag, path)
+    return path
+
+
+def _check_folder(folder: Path, flag: str, target: Path) -> None:
+    probe = folder.absolute()
+    while not probe.exists() and probe.parent != probe:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ValueError(f"{flag}: cannot write {str(target)!r}: {str(probe)!r} is not a folder")
+    try:
+        fd, name = tempfile.mkstemp(dir=probe, prefix=".smcmc-probe-")
+        os.close(fd)
+        os.unlink(name)
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise ValueError(
+            f"{flag}: cannot write {str(target)!r}: {reason} (folder {str(probe)!r})"
+        ) from None

@@ -45,6 +45,16 @@ class ConstantVelocity:
     def __post_init__(self) -> None:
         object.__setattr__(self, "dt", v.positive_float("dt", self.dt))
         object.__setattr__(self, "sigma_x", v.positive_float("sigma_x", self.sigma_x))
+        _check_interval(self.dt, self.sigma_x, "dt")
+
+    def check_intervals(self, dts: np.ndarray, name: str) -> None:
+        """Raise ``ValueError`` naming ``name`` unless ``Q`` is finite and invertible for every
+        interval of ``dts`` (the entries of ``Q`` and ``Q^{-1}`` are monotone in ``T_s``, so the
+        shortest and the longest decide)."""
+        dts = np.asarray(dts, dtype=np.float64)
+        if dts.size:
+            for ts in {float(dts.min()), float(dts.max())}:
+                _check_interval(ts, self.sigma_x, name)
 
     def transition_matrix(self, dt: float | None = None) -> np.ndarray:
         """``A`` for the interval ``dt`` (default: :attr:`dt`)."""
@@ -54,8 +64,16 @@ class ConstantVelocity:
         return a
 
     def noise_covariance(self, dt: float | None = None) -> np.ndarray:
-        """``Q`` for the interval ``dt`` (default: :attr:`dt`)."""
-        ts = self.dt if dt is None else v.positive_float("dt", dt)
+        """``Q`` for the interval ``dt`` (default: :attr:`dt`).
+
+        Raises ``ValueError`` naming ``dt`` when ``Q`` or its inverse is not finite in floating
+        point for that interval.
+        """
+        if dt is None:
+            ts = self.dt
+        else:
+            ts = v.positive_float("dt", dt)
+            _check_interval(ts, self.sigma_x, "dt")
         i2 = np.eye(2)
         return self.sigma_x**2 * np.block(
             [[ts**3 / 3.0 * i2, ts**2 / 2.0 * i2], [ts**2 / 2.0 * i2, ts * i2]]
@@ -97,6 +115,51 @@ class PoissonClutterLikelihood:
         set_(self, "lambda_clutter", v.nonnegative_float("lambda_clutter", self.lambda_clutter))
         set_(self, "clutter_area", v.positive_float("clutter_area", self.clutter_area))
         set_(self, "meas_cov", v.spd_matrix("meas_cov", self.meas_cov, MEAS_DIM))
+        self._check_constants()
+
+    def _check_constants(self) -> None:
+        """Every constant computed from the parameters must be a finite number: ``c`` (and
+        ``log c`` when there is clutter), ``|Sigma|``, ``Sigma^{-1}``, ``log a`` and ``a`` itself
+        (the kernels compute ``a e^{-q/2}``), and the scale ``lambda_max(Sigma^{-1})^{3/2}`` of
+        :attr:`third_derivative_bound`."""
+        lam_c, area = self.lambda_clutter, self.clutter_area
+        c = lam_c / area
+        if not math.isfinite(c) or (lam_c > 0.0 and c == 0.0):
+            what = "overflows" if not math.isfinite(c) else "underflows to 0"
+            raise ValueError(
+                f"lambda_clutter / clutter_area: the clutter density c = {lam_c:g} / {area:g} "
+                f"{what} in floating point; rescale the units of the clutter area"
+            )
+        with np.errstate(all="ignore"):
+            det = float(np.linalg.det(self.meas_cov))
+            prec = np.linalg.inv(self.meas_cov)
+        if not (math.isfinite(det) and det > 0.0):
+            raise ValueError(
+                f"meas_cov: its determinant |Sigma| = {det:g} is not a finite positive number in "
+                "floating point; rescale the units of the measurements"
+            )
+        finite = bool(np.all(np.isfinite(prec)))
+        if finite:
+            with np.errstate(all="ignore"):
+                lam_max = float(np.linalg.eigvalsh(0.5 * (prec + prec.T))[-1])
+            try:
+                finite = math.isfinite(lam_max**1.5)
+            except OverflowError:
+                finite = False
+        if not finite:
+            raise ValueError(
+                "meas_cov: its inverse, or the third-derivative bound built on it "
+                "(lambda_max(Sigma^-1)^1.5), is not finite in floating point; rescale the units "
+                "of the measurements"
+            )
+        log_a = self.log_peak
+        if not log_a < _LOG_MAX_FLOAT:
+            raise ValueError(
+                f"lambda_target: the peak target intensity a = lambda_target / (2 pi "
+                f"sqrt|Sigma|) = e^{log_a:.6g} overflows in floating point (lambda_target "
+                f"{self.lambda_target:g}, |Sigma| = {det:g}); lower lambda_target or rescale "
+                "meas_cov"
+            )
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, PoissonClutterLikelihood):
@@ -166,7 +229,7 @@ class PoissonClutterLikelihood:
         not on the data (paper, Section "Implementation Considerations").
         """
         lam_max = float(np.linalg.eigvalsh(self.precision)[-1])
-        return lam_max * _sup_over_radius(self, _hessian_profile)
+        return _finite_bound("Y", lam_max * _sup_over_radius(self, _hessian_profile))
 
     @cached_property
     def third_derivative_bound(self) -> float:
@@ -199,7 +262,63 @@ class PoissonClutterLikelihood:
         if self.clutter_density == 0.0:
             return 0.0
         lam_max = float(np.linalg.eigvalsh(self.precision)[-1])
-        return lam_max**1.5 * _sup_over_radius(self, _third_profile)
+        return _finite_bound("T", lam_max**1.5 * _sup_over_radius(self, _third_profile))
+
+
+#: ``log`` of the largest float64: ``a = exp(log a)`` must stay below it.
+_LOG_MAX_FLOAT = math.log(np.finfo(np.float64).max)
+
+
+def _check_interval(ts: float, sigma_x: float, name: str) -> None:
+    """Raise ``ValueError`` unless ``Q(T_s)`` and ``Q(T_s)^{-1}`` are finite and positive
+    definite in floating point.
+
+    The entries of ``Q`` are ``sigma_x^2 T_s^k / k!``-like (``k = 1, 2, 3``) and those of
+    ``Q^{-1}`` are ``12 / (sigma_x^2 T_s^3)``, ``6 / (sigma_x^2 T_s^2)`` and
+    ``4 / (sigma_x^2 T_s)``; they all must be finite and non-zero. The name of the culprit is
+    ``name`` (``dt``, or the source of the intervals) when ``T_s^3`` alone leaves the range,
+    ``sigma_x`` when ``sigma_x^2`` does, and both otherwise.
+    """
+
+    def ok(x: float) -> bool:
+        return math.isfinite(x) and x > 0.0
+
+    try:
+        ts3 = ts**3
+    except OverflowError:
+        ts3 = math.inf
+    try:
+        s2 = sigma_x**2
+    except OverflowError:
+        s2 = math.inf
+    entries = []
+    try:
+        entries = [s2 * ts3 / 3.0, s2 * ts * ts / 2.0, s2 * ts]
+        entries += [12.0 / (s2 * ts3), 6.0 / (s2 * ts * ts), 4.0 / (s2 * ts)]
+    except (OverflowError, ZeroDivisionError):
+        entries.append(math.inf)
+    if all(ok(x) for x in entries):
+        return
+    if not (ok(ts3) and ok(1.0 / ts3 if ts3 > 0.0 else math.inf)):
+        culprit = name
+    elif not (ok(s2) and ok(1.0 / s2 if s2 > 0.0 else math.inf)):
+        culprit = "sigma_x"
+    else:
+        culprit = f"{name} and sigma_x"
+    raise ValueError(
+        f"{culprit}: the process noise covariance Q = sigma_x^2 [[T^3/3, T^2/2], [T^2/2, T]] "
+        f"(or its inverse) is not finite in floating point for T = {ts:g} and sigma_x = "
+        f"{sigma_x:g}; rescale the units of time or of the state"
+    )
+
+
+def _finite_bound(symbol: str, value: float) -> float:
+    if not math.isfinite(value):
+        raise ValueError(
+            f"meas_cov: the bound {symbol} on the derivatives of the log-likelihood terms is not "
+            "finite in floating point; rescale the units of the measurements"
+        )
+    return value
 
 
 def _hessian_profile(t: np.ndarray | float, w: np.ndarray | float) -> np.ndarray | float:

@@ -19,7 +19,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
 
-from smcmc.io import atomic_write
+from smcmc.io import atomic_write, check_output_path
 
 if TYPE_CHECKING:
     from smcmc.filters import TrackResult
@@ -28,23 +28,27 @@ if TYPE_CHECKING:
 ELLIPSE_SIGMAS = 2.0
 
 
-def check_figure_path(path: str | Path) -> Path:
-    """Return ``path`` as a :class:`~pathlib.Path` if matplotlib can write its format.
+def check_figure_path(path: str | Path, flag: str = "--plot", writable: bool = False) -> Path:
+    """Return ``path`` as a :class:`~pathlib.Path` if matplotlib can write its format (and,
+    with ``writable``, if a file can be created there: :func:`smcmc.io.check_output_path`).
 
     Raises
     ------
     ValueError
         The suffix is missing or names no format matplotlib supports (``.png``, ``.pdf``,
-        ``.svg``, ...).
+        ``.svg``, ...), or the folder does not accept the file; the message starts with
+        ``flag``.
     """
     path = Path(path)
     fmt = path.suffix.lower().lstrip(".")
     supported = FigureCanvasBase.get_supported_filetypes()
     if fmt not in supported:
         raise ValueError(
-            f"--plot: figure file must end in one of "
+            f"{flag}: figure file must end in one of "
             f"{', '.join('.' + f for f in sorted(supported))}; got {path.name!r}"
         )
+    if writable:
+        check_output_path(path, flag)
     return path
 
 

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from smcmc import _validation as v
-from smcmc import seeds
+from smcmc import limits, seeds
 from smcmc.models import STATE_DIM, ConstantVelocity, PoissonClutterLikelihood, TrackingModel
 
 #: Attempts at drawing a trajectory that stays inside the clutter region before giving up.
@@ -237,6 +237,7 @@ def simulate(config: ScenarioConfig | None = None, seed: seeds.SeedLike = 0) -> 
     config = ScenarioConfig() if config is None else config
     if not isinstance(config, ScenarioConfig):
         raise ValueError(f"config must be a ScenarioConfig, got {type(config).__name__}")
+    check_simulation(config)
     base = seeds.root(seed)
     model = config.model
     truth = _simulate_truth(config, seeds.generator(base, seeds.TRUTH))
@@ -280,11 +281,54 @@ def simulate(config: ScenarioConfig | None = None, seed: seeds.SeedLike = 0) -> 
     )
 
 
+def check_simulation(config: ScenarioConfig, write: str | None = None) -> None:
+    """Raise ``ValueError`` naming the parameter if :func:`simulate` cannot do ``config``.
+
+    The sizes (``n_steps`` and the rates) must fit in memory (:mod:`smcmc.limits`; with
+    ``write``, a file suffix, also the writing of the result), the margin of
+    :data:`TRUTH_MARGIN_SDS` measurement sds must leave room inside the clutter square, and the
+    clutter cluster's points must be finite numbers.
+    """
+    limits.check_memory("simulating", limits.simulation_needs(config, write))
+    margin = _margin(config)
+    half = 0.5 * math.sqrt(config.clutter_area)
+    if not margin < half:
+        raise ValueError(
+            f"meas_cov: {TRUTH_MARGIN_SDS:g} measurement sds ({margin:g}) leave no room for a "
+            f"trajectory inside the clutter square of side {2 * half:g} (clutter_area "
+            f"{config.clutter_area:g}); enlarge clutter_area or shrink meas_cov"
+        )
+    if config.cluster_rate > 0.0:
+        sd = math.sqrt(float(np.linalg.eigvalsh(config.meas_cov)[-1]))
+        # The cluster's centre is d L u away from the target; its points reach ~10 sds of s L.
+        for name, val, sds in (
+            ("cluster_offset", config.cluster_offset, 1.0),
+            ("cluster_sd", config.cluster_sd, 10.0),
+        ):
+            reach = val * sd * sds
+            if not math.isfinite(reach) or reach > MAX_COORDINATE:
+                raise ValueError(
+                    f"{name}: {val:g} measurement sds put cluster points {reach:g} away from "
+                    f"the target, beyond {MAX_COORDINATE:g}, where squared distances overflow"
+                )
+
+
+#: Trajectories stay this many measurement standard deviations inside the clutter square.
+TRUTH_MARGIN_SDS = 5.0
+#: The largest distance the simulator puts a point from the target: squared distances (the
+#: likelihood's ``q``) stay finite below it.
+MAX_COORDINATE = 1e150
+
+
+def _margin(config: ScenarioConfig) -> float:
+    return TRUTH_MARGIN_SDS * math.sqrt(float(np.linalg.eigvalsh(config.meas_cov)[-1]))
+
+
 def _simulate_truth(config: ScenarioConfig, rng: np.random.Generator) -> np.ndarray:
     motion = config.model.motion
     a = motion.transition_matrix()
     chol_q = np.linalg.cholesky(motion.noise_covariance())
-    margin = 5.0 * math.sqrt(float(np.linalg.eigvalsh(config.meas_cov)[-1]))
+    margin = _margin(config)
     x0, x1, y0, y1 = config.clutter_bounds
     for _ in range(MAX_TRUTH_ATTEMPTS):
         truth = np.empty((config.n_steps, STATE_DIM))
@@ -303,6 +347,9 @@ def _simulate_truth(config: ScenarioConfig, rng: np.random.Generator) -> np.ndar
             return truth
     raise ValueError(
         "initial_state: no trajectory out of "
-        f"{MAX_TRUTH_ATTEMPTS} stayed inside the clutter region; enlarge clutter_area, move "
-        "initial_state, or shorten n_steps"
+        f"{MAX_TRUTH_ATTEMPTS} stayed inside the clutter region (less a margin of {margin:g}) "
+        f"over {config.n_steps} scans from initial_state "
+        f"({', '.join(f'{x:g}' for x in config.initial_state)}) with sigma_x "
+        f"{config.sigma_x:g} and dt {config.dt:g}; enlarge clutter_area, move initial_state, "
+        "lower sigma_x, or shorten n_steps"
     )
