@@ -213,6 +213,15 @@ def test_tables_too_large_to_read_are_refused_unread(tmp_path, capsys, monkeypat
     assert_error(capsys, ["track", *SMALL, "--truth", str(truth)], "--truth", "20,000 rows")
 
 
+def test_an_allocation_that_fails_anyway_is_one_line(tmp_path, capsys, monkeypatch):
+    def no_memory(*args, **kwargs):
+        raise MemoryError("Unable to allocate 14.9 GiB for an array")
+
+    monkeypatch.setattr(smcmc, "simulate", no_memory)
+    assert_error(capsys, ["simulate", "--out", str(tmp_path / "x.npz"), *SMALL],
+                 "out of memory", "14.9 GiB", "SMCMC_MEMORY_LIMIT")
+
+
 def test_empty_scans_are_accepted_when_confirmed_or_few(tmp_path):
     path = tmp_path / "gaps.csv"
     # 3 scans with points, 2 without: fewer empty scans than full ones, read as before.
@@ -261,7 +270,7 @@ def test_huge_interval_is_one_line_not_an_overflow_traceback(tmp_path):
         (["--dt", "1e-300"], ["dt", "1e-300"]),
         (["--sigma-x", "1e200"], ["sigma_x", "1e+200"]),
         (["--sigma-x", "1e-200"], ["sigma_x", "1e-200"]),
-        (["--dt", "1e100", "--sigma-x", "1e60"], ["dt and sigma_x"]),
+        (["--dt", "1e40", "--sigma-x", "1e40"], ["dt and sigma_x"]),
         (["--meas-cov", "1e-200"], ["meas_cov", "determinant"]),
         (["--meas-cov", "1e200"], ["meas_cov", "determinant"]),
         (["--meas-cov", "1e-210,0,1e200"], ["meas_cov", "inverse"]),
@@ -274,10 +283,16 @@ def test_huge_interval_is_one_line_not_an_overflow_traceback(tmp_path):
         (["--meas-cov", "1e6"], ["meas_cov", "clutter_area"]),
         (["--clutter-area", "1e-300"], ["meas_cov", "clutter_area 1e-300"]),
         (["--n-steps", str(10**30)], ["n_steps", "2^63"]),
+        (["--dt", "1e-90"], ["dt", "1e-150 .. 1e150"]),
+        (["--meas-cov", "1e-160"], ["meas_cov", "eigenvalues"]),
+        (["--initial-state", "1e300,0,0,0"], ["initial_state", "1e+300"]),
+        (["--prior-cov", "1e308,1,1,1"], ["prior_cov", "1e+308"]),
+        (["--clutter-center", "1e308,0"], ["clutter_center"]),
     ],
     ids=["dt-tiny", "sigma-huge", "sigma-tiny", "dt-and-sigma", "cov-tiny", "cov-huge",
          "cov-skewed", "c-overflow", "c-underflow", "peak-overflow", "no-room", "area-tiny",
-         "n-steps-int64"],
+         "n-steps-int64", "dt-products", "cov-eigenvalue", "state-huge", "prior-cov-huge",
+         "centre-huge"],
 )
 def test_simulate_names_the_parameter_whose_constants_overflow(tmp_path, capsys, options,
                                                                fragments):
@@ -294,8 +309,14 @@ def test_simulate_names_the_parameter_whose_constants_overflow(tmp_path, capsys,
         (["--method", "subsampled", "--newton", str(10**20)], ["newton", "2^63"]),
         (["--method", "subsampled", "--first-batch", str(10**20)], ["first_batch", "2^63"]),
         (["--n-burn", str(10**20)], ["n_burn"]),
+        (["--method", "subsampled", "--p", "1e308"], ["p", "delta_w", "underflows"]),
+        (["--method", "subsampled", "--variant", "paper", "--delta", "1e-320"],
+         ["delta", "delta_w"]),
+        (["--prior-mean", "1e308,0,0,0"], ["prior_mean", "1e+308"]),
+        (["--method", "laplace", "--prior-mean", "0,0,1e200,0"], ["prior_mean"]),
     ],
-    ids=["dt", "gamma", "gamma-paper", "newton", "first-batch", "n-burn"],
+    ids=["dt", "gamma", "gamma-paper", "newton", "first-batch", "n-burn", "p-huge",
+         "delta-tiny", "prior-mean-huge", "prior-velocity-huge"],
 )
 def test_track_names_the_parameter(capsys, options, fragments):
     assert_error(capsys, ["track", *SMALL, *ITERS, *options], *fragments)
@@ -316,9 +337,14 @@ def test_library_objects_raise_value_errors_naming_the_field():
         smcmc.ConstantVelocity(sigma_x=1e155)
     with pytest.raises(ValueError, match=r"^meas_cov"):
         smcmc.PoissonClutterLikelihood(meas_cov=np.diag([1e-320, 1.0]))
-    # A prior covariance near the largest float: symmetrising it must not overflow to inf.
-    cfg = smcmc.ScenarioConfig(prior_cov=np.diag([1e308, 1.0, 1.0, 1.0]))
-    assert np.all(np.isfinite(cfg.prior_cov)) and cfg.prior_cov[0, 0] == 1e308
+    # A covariance near the largest float: symmetrising it must not overflow to inf (and as a
+    # prior it is refused by name, not carried as inf).
+    from smcmc import _validation
+
+    big = _validation.spd_matrix("prior_cov", np.diag([1e308, 1.0, 1.0, 1.0]), 4)
+    assert np.all(np.isfinite(big)) and big[0, 0] == 1e308
+    with pytest.raises(ValueError, match=r"^prior_cov"):
+        smcmc.ScenarioConfig(prior_cov=big)
     sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=2, lambda_target=5, lambda_clutter=5))
     with pytest.raises(ValueError, match=r"^times"):
         smcmc.track(scans=sc.scans, model=sc.model, prior_mean=sc.prior_mean,
@@ -500,3 +526,37 @@ def test_bench_recomputes_a_truncated_row(tmp_path):
     raw.write_bytes(b"\x00\xff garbage\n\x00")
     with pytest.raises(ValueError, match=r"raw.csv"):
         b.run_suite(tmp_path / "cut", **kwargs)
+
+
+TINY_STUDY = """
+name = "tiny"
+runs = 2
+methods = ["standard"]
+
+[base]
+n_steps = 2
+n_iter = 30
+n_burn = 5
+lambda_target = 20.0
+lambda_clutter = 40.0
+
+[[settings]]
+label = "only"
+"""
+
+
+def test_study_suite_recomputes_a_truncated_row(tmp_path):
+    from smcmc.experiments.study import load_study
+
+    (tmp_path / "tiny.toml").write_text(TINY_STUDY)
+    study = load_study(str(tmp_path / "tiny.toml"))
+    fresh = b.run_study_suite(tmp_path / "fresh", study)
+    b.run_study_suite(tmp_path / "cut", study)
+    raw = tmp_path / "cut" / "raw.csv"
+    text = raw.read_text()
+    raw.write_text(text[: len(text) - 40])
+    said: list[str] = []
+    again = b.run_study_suite(tmp_path / "cut", study, progress=said.append)
+    assert any("incomplete" in s for s in said)
+    assert len(again) == 2 and again.filter(like="machine_").notna().all().all()
+    np.testing.assert_array_equal(again["mean_rmse"], fresh["mean_rmse"])

@@ -142,6 +142,23 @@ def spd_matrix(name: str, value: Any, dim: int) -> np.ndarray:
     return arr
 
 
+#: Largest magnitude of a state or of a covariance entry given by the user (prior mean and
+#: covariance, initial state): beyond it the squared distances and the products of covariance
+#: entries that the filters form overflow float64.
+MAX_MAGNITUDE = 1e150
+
+
+def bounded_array(name: str, arr: np.ndarray, limit: float = MAX_MAGNITUDE) -> np.ndarray:
+    """Return ``arr`` if every entry's magnitude is at most ``limit``, else raise naming it."""
+    big = float(np.max(np.abs(arr))) if arr.size else 0.0
+    if big > limit:
+        raise ValueError(
+            f"{name}: an entry of magnitude {big:g} exceeds {limit:g}, beyond which the "
+            "filters' squared distances overflow; rescale the units of the state"
+        )
+    return arr
+
+
 def points_array(name: str, value: Any) -> np.ndarray:
     """Return an ``(M, 2)`` float64 array of finite points (``M = 0`` allowed)."""
     try:

@@ -340,7 +340,13 @@ def _read_raw(
     needed = [*keys, *(c for c in frame.columns if str(c).startswith("machine_"))]
     complete = frame[needed].notna().all(axis=1)
     good = frame[complete].copy()
-    good[int_column] = good[int_column].astype(np.int64)
+    try:
+        good[int_column] = good[int_column].astype(np.int64)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{path}: column {int_column!r} must hold integers: move the file away to start "
+            "the suite afresh"
+        ) from None
     if not complete.all():
         say(f"{path}: {int((~complete).sum())} incomplete row(s) dropped, to be recomputed")
         _write_csv(good, path)

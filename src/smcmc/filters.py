@@ -316,8 +316,8 @@ def make_problem(scenario, scans, model, prior_mean, prior_cov, truth, times) ->
         zx.append(np.ascontiguousarray(pts[:, 0]))
         zy.append(np.ascontiguousarray(pts[:, 1]))
     n = len(scans)
-    mean = v.finite_array("prior_mean", prior_mean, (STATE_DIM,))
-    cov = v.spd_matrix("prior_cov", prior_cov, STATE_DIM)
+    mean = v.bounded_array("prior_mean", v.finite_array("prior_mean", prior_mean, (STATE_DIM,)))
+    cov = v.bounded_array("prior_cov", v.spd_matrix("prior_cov", prior_cov, STATE_DIM))
     if truth is not None:
         truth = v.finite_array("truth", truth, (n, STATE_DIM))
     dts = np.full(n, model.motion.dt)

@@ -425,4 +425,37 @@ def check_track(
             f"ceil(gamma S) must stay an integer; any gamma >= M_k already takes every point "
             f"after the first batch)"
         )
+    if "delta" in options and "p" in options and m_max > 0:
+        _check_look_deltas(options["delta"], options["p"], float(options.get("gamma", 2.0)),
+                           m_max)
     check_memory("tracking", track_needs(sizes, method, n_iter, n_burn, options))
+
+
+#: ``log(3 / delta_w)`` must stay below this: ``delta_w`` then neither underflows to 0 nor
+#: makes ``3 / delta_w`` overflow (``log`` of the largest float64 is 709.78).
+MAX_LOG_INVERSE_DELTA = 700.0
+
+
+def max_looks(m: float, gamma: float) -> float:
+    """An upper bound of the looks of one subsampled decision over ``m`` points.
+
+    The schedule ``S <- max(S + 1, ceil(gamma S))`` from ``S = 1`` grows by one while
+    ``(gamma - 1) S < 1``, then geometrically.
+    """
+    linear = 1.0 / (gamma - 1.0) if gamma > 1.0 else m
+    return min(m, linear + math.log(max(m, 1.0)) / math.log(gamma) + 2.0)
+
+
+def _check_look_deltas(delta: float, p: float, gamma: float, m_max: float) -> None:
+    """``delta_w = (p - 1) / (p w^p) delta`` must stay a positive float over every look."""
+    w = max(max_looks(m_max, gamma), 1.0)
+    spent = p * math.log(w) + math.log(p) - math.log(p - 1.0)
+    need = spent - math.log(delta)
+    if need <= MAX_LOG_INVERSE_DELTA:
+        return
+    culprit = "p" if spent > -math.log(delta) else "delta"
+    raise ValueError(
+        f"{culprit}: with delta {delta:g} and p {p:g}, delta_w = (p - 1) / (p w^p) delta "
+        f"underflows in floating point before look w = {w:.0f}, which a scan of {m_max:,.0f} "
+        "points can reach; raise delta or lower p"
+    )

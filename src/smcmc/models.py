@@ -132,25 +132,19 @@ class PoissonClutterLikelihood:
             )
         with np.errstate(all="ignore"):
             det = float(np.linalg.det(self.meas_cov))
-            prec = np.linalg.inv(self.meas_cov)
+            eig = np.linalg.eigvalsh(self.meas_cov)
         if not (math.isfinite(det) and det > 0.0):
             raise ValueError(
                 f"meas_cov: its determinant |Sigma| = {det:g} is not a finite positive number in "
                 "floating point; rescale the units of the measurements"
             )
-        finite = bool(np.all(np.isfinite(prec)))
-        if finite:
-            with np.errstate(all="ignore"):
-                lam_max = float(np.linalg.eigvalsh(0.5 * (prec + prec.T))[-1])
-            try:
-                finite = math.isfinite(lam_max**1.5)
-            except OverflowError:
-                finite = False
-        if not finite:
+        if not (eig[0] >= 1.0 / MAX_SCALE and eig[-1] <= MAX_SCALE):
+            # Sigma^-1 and the bounds Y ~ lambda_max(Sigma^-1), T ~ lambda_max(Sigma^-1)^1.5
+            # are then finite, and so are the products of two precision entries.
             raise ValueError(
-                "meas_cov: its inverse, or the third-derivative bound built on it "
-                "(lambda_max(Sigma^-1)^1.5), is not finite in floating point; rescale the units "
-                "of the measurements"
+                f"meas_cov: its eigenvalues ({eig[0]:g}, {eig[-1]:g}) must lie in 1e-150 .. "
+                "1e150, where its inverse and the bounds on the derivatives of the terms are "
+                "finite; rescale the units of the measurements"
             )
         log_a = self.log_peak
         if not log_a < _LOG_MAX_FLOAT:
@@ -269,46 +263,53 @@ class PoissonClutterLikelihood:
 _LOG_MAX_FLOAT = math.log(np.finfo(np.float64).max)
 
 
-def _check_interval(ts: float, sigma_x: float, name: str) -> None:
-    """Raise ``ValueError`` unless ``Q(T_s)`` and ``Q(T_s)^{-1}`` are finite and positive
-    definite in floating point.
+#: Entries of ``Q``, ``Q^{-1}`` and eigenvalues of ``Sigma`` must lie in
+#: ``[1 / MAX_SCALE, MAX_SCALE]``: the samplers multiply two of them (the 2 x 2 determinants of
+#: their blocks, quadratic forms), and such a product of numbers in this range stays finite and
+#: non-zero in float64.
+MAX_SCALE = 1e150
 
-    The entries of ``Q`` are ``sigma_x^2 T_s^k / k!``-like (``k = 1, 2, 3``) and those of
-    ``Q^{-1}`` are ``12 / (sigma_x^2 T_s^3)``, ``6 / (sigma_x^2 T_s^2)`` and
-    ``4 / (sigma_x^2 T_s)``; they all must be finite and non-zero. The name of the culprit is
-    ``name`` (``dt``, or the source of the intervals) when ``T_s^3`` alone leaves the range,
-    ``sigma_x`` when ``sigma_x^2`` does, and both otherwise.
+
+def _check_interval(ts: float, sigma_x: float, name: str) -> None:
+    """Raise ``ValueError`` unless every entry of ``Q(T_s)`` and of ``Q(T_s)^{-1}`` lies in
+    ``[1 / MAX_SCALE, MAX_SCALE]``.
+
+    The entries of ``Q`` are ``sigma_x^2 T_s^3 / 3``, ``sigma_x^2 T_s^2 / 2`` and
+    ``sigma_x^2 T_s``, those of ``Q^{-1}`` ``12 / (sigma_x^2 T_s^3)``, ``6 / (sigma_x^2 T_s^2)``
+    and ``4 / (sigma_x^2 T_s)``. The culprit named is ``name`` (``dt``, or the source of the
+    intervals) when ``T_s^3`` alone leaves the range, ``sigma_x`` when ``sigma_x^2`` does, and
+    both otherwise.
     """
 
     def ok(x: float) -> bool:
-        return math.isfinite(x) and x > 0.0
+        return math.isfinite(x) and 1.0 / MAX_SCALE <= x <= MAX_SCALE
 
-    try:
-        ts3 = ts**3
-    except OverflowError:
-        ts3 = math.inf
-    try:
-        s2 = sigma_x**2
-    except OverflowError:
-        s2 = math.inf
-    entries = []
+    def power(x: float, k: int) -> float:
+        try:
+            return x**k
+        except OverflowError:
+            return math.inf
+
+    ts3, s2 = power(ts, 3), power(sigma_x, 2)
     try:
         entries = [s2 * ts3 / 3.0, s2 * ts * ts / 2.0, s2 * ts]
-        entries += [12.0 / (s2 * ts3), 6.0 / (s2 * ts * ts), 4.0 / (s2 * ts)]
-    except (OverflowError, ZeroDivisionError):
-        entries.append(math.inf)
+        # Q^-1 per axis: [[12 / (s2 T^3), -6 / (s2 T^2)], [., 4 / (s2 T)]] = [4/a, 3/b, 4/c].
+        entries += [4.0 / entries[0], 3.0 / entries[1], 4.0 / entries[2]]
+    except ZeroDivisionError:
+        entries = [0.0]
     if all(ok(x) for x in entries):
         return
-    if not (ok(ts3) and ok(1.0 / ts3 if ts3 > 0.0 else math.inf)):
+    if not ok(ts3):
         culprit = name
-    elif not (ok(s2) and ok(1.0 / s2 if s2 > 0.0 else math.inf)):
+    elif not ok(s2):
         culprit = "sigma_x"
     else:
         culprit = f"{name} and sigma_x"
     raise ValueError(
         f"{culprit}: the process noise covariance Q = sigma_x^2 [[T^3/3, T^2/2], [T^2/2, T]] "
-        f"(or its inverse) is not finite in floating point for T = {ts:g} and sigma_x = "
-        f"{sigma_x:g}; rescale the units of time or of the state"
+        f"or its inverse has an entry outside 1e-150 .. 1e150 for T = {ts:g} and sigma_x = "
+        f"{sigma_x:g}, where the products the samplers form overflow or underflow; rescale "
+        "the units of time or of the state"
     )
 
 

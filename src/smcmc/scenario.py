@@ -101,12 +101,14 @@ class ScenarioConfig:
         if self.cluster_angle is not None:
             angle = v.finite_array("cluster_angle", self.cluster_angle, ())
             set_(self, "cluster_angle", float(angle))
-        center = v.finite_array("clutter_center", self.clutter_center, (2,))
-        set_(self, "clutter_center", (float(center[0]), float(center[1])))
-        set_(
-            self, "initial_state", v.finite_array("initial_state", self.initial_state, (STATE_DIM,))
+        center = v.bounded_array(
+            "clutter_center", v.finite_array("clutter_center", self.clutter_center, (2,))
         )
-        set_(self, "prior_cov", v.spd_matrix("prior_cov", self.prior_cov, STATE_DIM))
+        set_(self, "clutter_center", (float(center[0]), float(center[1])))
+        state = v.finite_array("initial_state", self.initial_state, (STATE_DIM,))
+        set_(self, "initial_state", v.bounded_array("initial_state", state))
+        prior_cov = v.spd_matrix("prior_cov", self.prior_cov, STATE_DIM)
+        set_(self, "prior_cov", v.bounded_array("prior_cov", prior_cov))
         # The model objects validate the remaining fields and name them in their errors.
         model = TrackingModel(
             ConstantVelocity(self.dt, self.sigma_x),
