@@ -408,6 +408,25 @@ def test_malformed_archive_names_the_field(archive, tmp_path, capsys, fault):
             smcmc.load_scenario(path)
 
 
+SCAN_COLUMNS = {"scan": np.array([0, 0, 1]), "x": np.ones(3), "y": np.ones(3)}
+COLUMN_FAULTS = {
+    "complex-x": ({"x": np.ones(3) + 1j}, ["'x'", "complex"]),
+    "n-scans-huge": ({"n_scans": np.array(10**15)}, ["n_scans", "1e+15"]),
+    "n-scans-text": ({"n_scans": np.array("3")}, ["n_scans"]),
+    "scan-times-nan": ({"scan_times": np.array([0.0, np.nan])}, ["scan_times"]),
+    "scan-2d": ({"scan": np.zeros((3, 2))}, ["'scan'", "one-dimensional"]),
+    "x-object": ({"x": np.array([1, "a", None], dtype=object)}, ["could not be read"]),
+}
+
+
+@pytest.mark.parametrize("fault", sorted(COLUMN_FAULTS))
+def test_malformed_scan_columns_name_the_column(tmp_path, capsys, fault):
+    change, fragments = COLUMN_FAULTS[fault]
+    path = tmp_path / f"{fault}.npz"
+    np.savez(path, **{**SCAN_COLUMNS, **change})
+    assert_error(capsys, ["track", "--scans", str(path), *ITERS], f"{fault}.npz", *fragments)
+
+
 def test_the_good_archive_loads_and_tracks(archive, capsys):
     assert run(["track", "--scans", str(archive), *ITERS, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["n_steps"] == 2

@@ -136,11 +136,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MemoryError as exc:
         # The estimates of smcmc.limits keep requests within the memory limit; this is what is
         # left when the machine has less free memory than the limit assumes.
-        limit, why = limits.memory_limit()
         detail = f" ({_one_line(str(exc))})" if str(exc) else ""
+        try:
+            limit, why = limits.memory_limit()
+            hint = f"the memory limit is {limits.format_bytes(limit)} ({why}): "
+        except ValueError:  # a malformed SMCMC_MEMORY_LIMIT
+            hint = ""
         print(
-            f"{PROG}: error: out of memory{detail}; the memory limit is "
-            f"{limits.format_bytes(limit)} ({why}): set {limits.ENV_VAR} lower or ask for less",
+            f"{PROG}: error: out of memory{detail}; {hint}set {limits.ENV_VAR} lower or ask "
+            "for less",
             file=sys.stderr,
         )
         return EXIT_ERROR
@@ -216,7 +220,7 @@ def _vector(n: int) -> Callable[[str], np.ndarray]:
 def _meas_cov(text: str) -> np.ndarray:
     vals = _numbers(text)
     if len(vals) == 1:
-        return vals[0] * np.eye(2)
+        return np.diag([vals[0], vals[0]])  # not vals[0] * eye: inf * 0 would warn and be NaN
     if len(vals) == 3:
         xx, xy, yy = vals
         return np.array([[xx, xy], [xy, yy]])
@@ -726,7 +730,7 @@ def _track_input(args: argparse.Namespace) -> _TrackInput:
             scan_data = smcmc.read_scans(path, n_scans=given.get("n_steps"))
     except ValueError as exc:
         # read_scans calls it n_scans; here the user set it with --n-steps.
-        if str(exc).startswith("n_scans"):
+        if str(exc).startswith("n_scans "):
             raise ValueError(f"--n-steps: {exc}") from None
         raise
     data = {
@@ -751,7 +755,7 @@ def _naming_file(path: Path) -> Iterator[None]:
         yield
     except ValueError as exc:
         msg = str(exc)
-        if str(path) not in msg and not msg.startswith("n_scans"):
+        if str(path) not in msg and not msg.startswith("n_scans "):
             raise ValueError(f"--scans {str(path)!r}: {msg}") from None
         raise
 

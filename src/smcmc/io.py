@@ -122,6 +122,8 @@ def read_scans(path: str | Path, n_scans: int | None = None) -> ScanData:
         val = arr.item() if arr.size == 1 and arr.dtype.kind in "iuf" else None
         if val is None or not float(val).is_integer() or val < 1:
             raise ValueError(f"{path}: n_scans must be one positive integer, got {arr!r}")
+        if val > MAX_SCAN_INDEX + 1:
+            raise ValueError(f"{path}: n_scans holds {val:g}, above {MAX_SCAN_INDEX + 1}")
         n_scans = int(val)
     scan_times = cols.pop("scan_times", None)
     if scan_times is not None:
@@ -157,6 +159,8 @@ def _to_columns(scans: Sequence[np.ndarray], times: np.ndarray | None) -> dict[s
 
 
 def _numeric(cols: dict, name: str, where: str) -> np.ndarray:
+    if np.asarray(cols[name]).dtype.kind == "c":
+        raise ValueError(f"{where}: column {name!r} must hold real numbers, not complex ones")
     try:
         arr = np.asarray(cols[name], dtype=np.float64)
     except (TypeError, ValueError):
@@ -187,6 +191,8 @@ def _from_columns(cols: dict, where: str, n_scans: int | None) -> ScanData:
     ordered = idx[order]
     if n_scans is not None:
         n = v.positive_int("n_scans", n_scans)
+        if n > MAX_SCAN_INDEX + 1:
+            raise ValueError(f"n_scans must be at most {MAX_SCAN_INDEX + 1}, got {n}")
         if n < t:
             raise ValueError(
                 f"n_scans ({n}) is smaller than the file's largest scan index + 1 ({t})"
