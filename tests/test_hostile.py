@@ -134,9 +134,11 @@ def _archive_fields(path: Path) -> dict[str, np.ndarray]:
           "--out", "b", "--no-progress"], ["seeds", "memory"]),
         (["bench", "--totals", "1e12", "--seeds", "1", "--configs", "standard", "--out", "b",
           "--no-progress"], ["totals", "1e+12", "memory"]),
+        (["experiment", "ratio", "--runs", "1000000000", "--out", "s", "--no-progress"],
+         ["runs", "1,000,000,000", "memory"]),
     ],
     ids=["simulate-rate", "simulate-scans", "track-rate", "n-iter", "n-particles",
-         "compare-iters", "bench-seeds", "bench-totals"],
+         "compare-iters", "bench-seeds", "bench-totals", "experiment-runs"],
 )
 def test_sizes_beyond_memory_are_refused_before_allocating(tmp_path, args, fragments):
     proc = smcmc_process(*args, cwd=tmp_path)

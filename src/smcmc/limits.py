@@ -80,6 +80,9 @@ BOOTSTRAP_BYTES_PER_PARTICLE = 32.0
 BOOTSTRAP_BYTES_PER_SCAN_PARTICLE = 200.0
 #: The figure of ``--plot``: matplotlib's copies of every point drawn (measured: 250 B).
 PLOT_BYTES_PER_POINT = 320.0
+#: One study task held in memory while a study is planned and run: the Task record with its
+#: scenario and option dicts, its place in the pending lists and, later, its summary row.
+TASK_BYTES = 8192.0
 
 
 class ResourceLimitError(ValueError):

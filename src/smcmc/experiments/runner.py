@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from smcmc import limits
 from smcmc.experiments import store
 from smcmc.experiments.study import Study, load_study
 from smcmc.experiments.tasks import Task, run_task
@@ -80,8 +81,15 @@ class RunSummary:
 def tasks_of(study: Study) -> list[Task]:
     """Every task of the study's grid, in (setting, run, method) order; a method restricted
     to some settings (``MethodSpec.settings``) has tasks on those only."""
+    resolved = study.resolve()
+    per_run = sum(1 for s in resolved for m in study.methods if m.label in s.options)
+    # The grid is built whole before anything runs: a mistyped --runs must fail here, by name.
+    limits.check_memory("planning the study", [limits.Need(
+        "runs", f"{study.runs:,} runs x {per_run} tasks a run", study.runs * per_run
+        * limits.TASK_BYTES,
+    )])
     out = []
-    for s in study.resolve():
+    for s in resolved:
         for r in range(study.runs):
             for m in study.methods:
                 if m.label not in s.options:
