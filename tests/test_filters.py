@@ -1,6 +1,6 @@
 """``track``: correctness of the samplers against the exact Kalman filter, accuracy at the
 paper's defaults, reproducibility, cost accounting, empty scans and input validation
-(src/smcmc/filters.py, src/smcmc/kalman.py and the kernels they call)."""
+(src/smcmc/filters/, src/smcmc/kalman.py and the kernels they call)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""``method="laplace"``: the iterated Gaussian filter (src/smcmc/laplace.py and
+"""``method="laplace"``: the iterated Gaussian filter (src/smcmc/filters/laplace.py and
 src/smcmc/kernels/laplace.py): exactness without clutter, accuracy against the standard sampler
 at the paper's defaults, empty scans, flat curvature, determinism, options and the command line.
 """

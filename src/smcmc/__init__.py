@@ -7,11 +7,13 @@ Public API::
     result = smcmc.track(scenario, method="standard", seed=2)
 """
 
-from smcmc.filters import TrackResult, methods, track
+from smcmc.filters import methods
 from smcmc.io import ScanData, load_scenario, read_scans, save_scenario, write_scans
 from smcmc.metrics import lost_track, nees, position_coverage, position_rmse, subsample_fraction
 from smcmc.models import ConstantVelocity, PoissonClutterLikelihood, TrackingModel
+from smcmc.result import TrackResult
 from smcmc.scenario import Scenario, ScenarioConfig, simulate
+from smcmc.tracking import track
 
 __all__ = [
     "ConstantVelocity",

@@ -33,11 +33,12 @@ import pandas as pd
 from numba import njit
 
 from smcmc import _validation as v
-from smcmc import limits, seeds
-from smcmc.filters import to_jsonable, track
+from smcmc import filters, limits, seeds
 from smcmc.io import atomic_write
 from smcmc.kernels.likelihood import loglik_sum
+from smcmc.result import to_jsonable
 from smcmc.scenario import ScenarioConfig, simulate
+from smcmc.tracking import track
 
 #: Mean points per scan of the suite (issue targets: 500 ... 50,000).
 DEFAULT_TOTALS = (500, 2500, 10000, 50000)
@@ -63,6 +64,21 @@ class BenchConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "options", MappingProxyType(dict(self.options)))
+        check_options(self.method, dict(self.options), f"configuration {self.name!r}")
+
+
+#: Options of the peers, which are not methods of :func:`smcmc.track`: the ``particles``
+#: bootstrap filter takes the bootstrap filter's declared ``n_particles``.
+PEER_OPTIONS = {"particles": "bootstrap"}
+
+
+def check_options(method: str, options: dict[str, Any], where: str) -> None:
+    """Check a configuration's options against its method's declaration (names and values):
+    a configuration that ``track`` would refuse is refused when it is defined."""
+    try:
+        filters.resolve_options(PEER_OPTIONS.get(method, method), options)
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
 
 
 def _cfg(name, method, doc, max_seeds=None, audit=False, **options) -> BenchConfig:
@@ -194,14 +210,12 @@ def _audit(cfg: BenchConfig, scenario, sampler_seed) -> float:
 
 
 def warm_up(configs: Iterable[BenchConfig]) -> None:
-    """Load (or compile) every kernel the configurations use, outside any timing."""
-    sc = simulate(ScenarioConfig(n_steps=2, lambda_target=50, lambda_clutter=200), seed=0)
+    """Load (or compile) every kernel the configurations use, outside any timing
+    (:func:`smcmc.filters.warm_up`; the ``particles`` peer has nothing to load)."""
     for cfg in configs:
-        if cfg.method == "particles":
-            continue
-        track(sc, method=cfg.method, n_iter=20, n_burn=5, **cfg.options)
+        filters.warm_up(cfg.method, dict(cfg.options))
         if cfg.audit:
-            track(sc, method=cfg.method, n_iter=20, n_burn=5, audit=True, **cfg.options)
+            filters.warm_up(cfg.method, {**cfg.options, "audit": True})
 
 
 def run_suite(

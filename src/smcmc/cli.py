@@ -33,10 +33,13 @@ import numpy as np
 
 import smcmc
 from smcmc import limits
-from smcmc.filters import DEFAULT_N_PARTICLES, DEFAULT_PROPOSAL_VAR
+from smcmc.filters import all_options, declared_options, method, methods, warm_up
+from smcmc.filters.bootstrap import DEFAULT_N_PARTICLES
 from smcmc.io import FORMATS as SCAN_FORMATS
 from smcmc.io import check_output_path, read_truth, truth_format, write_truth
 from smcmc.models import STATE_DIM
+from smcmc.options import Option
+from smcmc.result import to_jsonable
 from smcmc.scenario import check_simulation
 
 PROG = "smcmc"
@@ -405,48 +408,59 @@ def _run_simulate(args: argparse.Namespace) -> int:
 # smcmc track
 
 
-#: Which command-line options each method accepts, as (track keyword, namespace attribute).
-#: Only these are passed to ``track`` for that method, and only when given, so the library's
-#: defaults apply otherwise. A method missing here gets ``n_iter``/``n_burn`` only; when a new
-#: method or option appears, add a row (and the option in ``_add_track_arguments``).
+#: Which command-line options each method accepts, as (track keyword, namespace attribute),
+#: derived from the methods' declared options (:mod:`smcmc.options`). Only these are passed to
+#: ``track`` for that method, and only when given, so the library's defaults apply otherwise.
 METHOD_OPTIONS: dict[str, tuple[tuple[str, str], ...]] = {
-    "standard": (("proposal_cov", "proposal_var"),),
-    "subsampled": (
-        ("proposal_cov", "proposal_var"),
-        ("variant", "variant"),
-        ("delta", "delta"),
-        ("gamma", "gamma"),
-        ("p", "p"),
-        ("bound", "bound"),
-        ("cache", "cache"),
-        ("audit", "audit"),
-        ("order", "order"),
-        ("delayed", "delayed"),
-        ("first_batch", "first_batch"),
-        ("newton", "newton"),
-        ("kappa", "kappa"),
-        ("rho", "rho"),
-        ("settle", "settle"),
-        ("strata", "strata"),
-        ("guard", "guard"),
-    ),
-    "delayed": (
-        ("proposal_cov", "proposal_var"),
-        ("order", "order"),
-        ("newton", "newton"),
-        ("kappa", "kappa"),
-        ("rho", "rho"),
-        ("settle", "settle"),
-        ("guard", "guard"),
-    ),
-    "bootstrap": (("n_particles", "n_particles"),),
-    "kalman": (),
-    "laplace": (("newton", "newton"),),
+    m: tuple((o.name, o.name) for o in declared_options(m)) for m in methods()
 }
 
 
 def _track_default(name: str) -> Any:
     return inspect.signature(smcmc.track).parameters[name].default
+
+
+def _option_help(o: Option) -> str:
+    text = o.cli_help or o.help
+    if o.kind == "bool":
+        return text
+    return f"{text} (default: {o.default_text.strip('`')})"
+
+
+def _add_method_arguments(parser: argparse.ArgumentParser) -> None:
+    """One flag per declared option, grouped by the methods (and variants) that take it.
+
+    An option that several methods declare with different help or defaults gets one flag whose
+    help gives each method's."""
+    takers: dict[str, list[tuple[str, Option]]] = {}
+    for m in methods():
+        for o in declared_options(m):
+            takers.setdefault(o.name, []).append((m, o))
+    groups: dict[str, argparse._ArgumentGroup] = {}
+    for name, rows in takers.items():
+        o = rows[0][1]
+        who = ", ".join(
+            m + (f" (variant {'/'.join(x.variants)})" if x.variants and method(m).variants else "")
+            for m, x in rows
+        )
+        title = f"options of method {who}"
+        if title not in groups:
+            groups[title] = parser.add_argument_group(title)
+        helps = list(dict.fromkeys(_option_help(x) for _, x in rows))
+        if len(helps) == 1:
+            text = helps[0]
+        else:
+            text = "; ".join(
+                f"{', '.join(m for m, x in rows if _option_help(x) == h)}: {h}" for h in helps
+            )
+        kwargs: dict[str, Any] = {"dest": name, "default": None, "help": text}
+        if o.kind == "bool":
+            kwargs.update(action="store_const", const=not o.default)
+        elif o.kind == "choice":
+            kwargs.update(choices=o.choices)
+        else:
+            kwargs.update(type=int if o.kind == "int" else float, metavar=o.metavar or "X")
+        groups[title].add_argument(o.cli_flag, **kwargs)
 
 
 def _add_track_arguments(parser: argparse.ArgumentParser) -> None:
@@ -512,155 +526,7 @@ def _add_track_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="B",
         help=f"burn-in N_burn < N (default: {n_burn}, or N * {n_burn}/{n_iter} with --n-iter)",
     )
-    filt.add_argument(
-        "--proposal-var",
-        type=float,
-        default=None,
-        metavar="V",
-        help="refinement random-walk variance, Sigma_q = V I; MCMC methods only (default: "
-        f"{DEFAULT_PROPOSAL_VAR:g})",
-    )
-    filt.add_argument(
-        "--n-particles",
-        type=int,
-        default=None,
-        metavar="P",
-        help=f"particles of the bootstrap filter; bootstrap only (default: {DEFAULT_N_PARTICLES})",
-    )
-
-    from smcmc.filters import FAST_DEFAULTS, SUBSAMPLE_DEFAULTS, VARIANTS
-    from smcmc.kernels.subsample import BOUND_MODES
-    from smcmc.laplace import LAPLACE_DEFAULTS
-
-    sub = parser.add_argument_group(
-        "subsampling (method subsampled; --variant paper is the paper's Algorithm 3)"
-    )
-    sub.add_argument(
-        "--variant",
-        choices=VARIANTS,
-        default=None,
-        help="fast: second-order proxies, delayed acceptance, strata (default); paper: the "
-        "paper's algorithm exactly",
-    )
-    sub.add_argument(
-        "--delta",
-        type=float,
-        default=None,
-        metavar="D",
-        help=f"error probability per decision, 0 < D < 1 (default: {SUBSAMPLE_DEFAULTS['delta']})",
-    )
-    sub.add_argument(
-        "--gamma",
-        type=float,
-        default=None,
-        metavar="G",
-        help=f"batch growth factor, G > 1 (default: {SUBSAMPLE_DEFAULTS['gamma']})",
-    )
-    sub.add_argument(
-        "--p",
-        type=float,
-        default=None,
-        metavar="P",
-        help=f"exponent of the delta_w schedule, P > 1 (default: {SUBSAMPLE_DEFAULTS['p']:g})",
-    )
-    sub.add_argument(
-        "--bound",
-        choices=tuple(BOUND_MODES),
-        default=None,
-        help=f"range bound (default: {SUBSAMPLE_DEFAULTS['bound']})",
-    )
-    sub.add_argument(
-        "--no-cache",
-        dest="cache",
-        action="store_const",
-        const=False,
-        default=None,
-        help="recompute current-state terms instead of reusing them (same decisions, more work)",
-    )
-    sub.add_argument(
-        "--audit",
-        action="store_const",
-        const=True,
-        default=None,
-        help="also make every decision on the full data and report how often they differ",
-    )
-
-    fast = parser.add_argument_group(
-        "fast variant (method subsampled), delayed acceptance (method delayed) and the "
-        "Laplace filter (method laplace: --newton only)"
-    )
-    fast.add_argument(
-        "--order",
-        type=int,
-        default=None,
-        metavar="K",
-        help=f"order of the Taylor proxies, 1 or 2 (default: {FAST_DEFAULTS['order']})",
-    )
-    fast.add_argument(
-        "--no-delayed",
-        dest="delayed",
-        action="store_const",
-        const=False,
-        default=None,
-        help="decide in one subsampled stage, without the surrogate screen",
-    )
-    fast.add_argument(
-        "--first-batch",
-        type=int,
-        default=None,
-        metavar="B",
-        help=f"points in the first batch (default: {FAST_DEFAULTS['first_batch']})",
-    )
-    fast.add_argument(
-        "--newton",
-        type=int,
-        default=None,
-        metavar="K",
-        help="Newton steps from the predicted mean to the first expansion point (default: "
-        f"{FAST_DEFAULTS['newton']}); for method laplace, the most ascent steps of its mode "
-        f"search per scan (default: {LAPLACE_DEFAULTS['newton']})",
-    )
-    fast.add_argument(
-        "--kappa",
-        type=float,
-        default=None,
-        metavar="K",
-        help="re-expand during burn-in after K*M points drawn, 0 never (default: "
-        f"{FAST_DEFAULTS['kappa']:g})",
-    )
-    fast.add_argument(
-        "--rho",
-        type=float,
-        default=None,
-        metavar="R",
-        help="... and only if the chain is R surrogate sds away (default: "
-        f"{FAST_DEFAULTS['rho']:g})",
-    )
-    fast.add_argument(
-        "--guard",
-        type=float,
-        default=None,
-        metavar="G",
-        help="switch the screen off for a scan (exact MH from then on) when its second stage "
-        "accepts less than G of the moves that passed it in the first half of burn-in, or the "
-        "posterior looks bimodal or holds few target points; 0 never (default: "
-        f"{FAST_DEFAULTS['guard']:g})",
-    )
-    fast.add_argument(
-        "--settle",
-        action="store_const",
-        const=True,
-        default=None,
-        help="re-expand at the burn-in mean when burn-in ends",
-    )
-    fast.add_argument(
-        "--no-strata",
-        dest="strata",
-        action="store_const",
-        const=False,
-        default=None,
-        help="subsample every point with the global bound (no exactly summed stratum)",
-    )
+    _add_method_arguments(parser)
 
     _add_scenario_arguments(parser)
 
@@ -768,19 +634,8 @@ def _method_options(method: str, args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-#: Namespace attributes set by a ``--no-...`` flag.
-_NEGATED_FLAGS = {"cache": "--no-cache", "delayed": "--no-delayed", "strata": "--no-strata"}
-
-
-def _warm_up(method: str, options: dict[str, Any]) -> None:
-    """Load (or compile) a method's kernels on a tiny problem, so that the reported seconds of
-    the real run are the filtering's, not numba's."""
-    if method == "kalman":
-        return  # no compiled kernel
-    tiny = smcmc.simulate(
-        smcmc.ScenarioConfig(n_steps=2, lambda_target=20.0, lambda_clutter=80.0), seed=0
-    )
-    smcmc.track(tiny, method=method, n_iter=10, n_burn=2, **options)
+#: The flag of every method option's namespace attribute (``--no-cache`` for ``cache``).
+_FLAGS = {o.name: o.cli_flag for o in all_options().values()}
 
 
 def _reject_unused_options(args: argparse.Namespace, method_names: Sequence[str]) -> None:
@@ -789,7 +644,7 @@ def _reject_unused_options(args: argparse.Namespace, method_names: Sequence[str]
     every = {attr for rows in METHOD_OPTIONS.values() for _, attr in rows}
     for attr in sorted(every - used):
         if getattr(args, attr, None) is not None:
-            flag = _NEGATED_FLAGS.get(attr, "--" + attr.replace("_", "-"))
+            flag = _FLAGS.get(attr, "--" + attr.replace("_", "-"))
             raise ValueError(f"{flag} does not apply to method(s) {', '.join(method_names)}")
 
 
@@ -834,7 +689,7 @@ def _run_track(args: argparse.Namespace) -> int:
     _check_track_memory(inp, method_names, args, iters, plot=plot_path is not None)
     results = []
     for m in method_names:
-        _warm_up(m, _method_options(m, args))
+        warm_up(m, _method_options(m, args))
         with _progress(len(inp.scans), m, show) as tick:
             results.append(
                 smcmc.track(
@@ -851,7 +706,7 @@ def _run_track(args: argparse.Namespace) -> int:
         summary = results[0].summary()
         if args.compare:
             summary["compare"] = [r.summary() for r in results[1:]]
-        print(json.dumps(_json_ready(summary), default=str), flush=True)
+        print(json.dumps(to_jsonable(summary, strict=True), default=str), flush=True)
     else:
         n_points = np.array([s.shape[0] for s in inp.scans])
         print(
@@ -906,21 +761,6 @@ def _check_track_memory(
             data = scans
         kept += [n for n in needs if n.name != "scans"]
     limits.check_memory("tracking", [*data, *kept, *(limits.plot_needs(n_points) if plot else [])])
-
-
-def _json_ready(val: Any) -> Any:
-    # JSON has no NaN or infinity; strict parsers reject Python's extension, so write null.
-    if isinstance(val, dict):
-        return {str(k): _json_ready(x) for k, x in val.items()}
-    if isinstance(val, (list, tuple)):
-        return [_json_ready(x) for x in val]
-    if isinstance(val, np.ndarray):
-        return _json_ready(val.tolist())
-    if isinstance(val, np.generic):
-        val = val.item()
-    if isinstance(val, float) and not math.isfinite(val):
-        return None
-    return val
 
 
 def _ratio(val: float | None, ref: float | None) -> str:

@@ -33,9 +33,10 @@ import numpy as np
 
 from smcmc import _validation as v
 from smcmc import seeds
-from smcmc.filters import DEFAULT_N_PARTICLES, Problem, make_problem
+from smcmc.filters.bootstrap import DEFAULT_N_PARTICLES
 from smcmc.metrics import position_rmse
 from smcmc.models import TrackingModel
+from smcmc.problem import Problem, make_problem
 from smcmc.scenario import Scenario
 
 #: Elements per block of the (particles x points) work arrays of the likelihood: 2**16 float64
@@ -61,7 +62,7 @@ class PeerResult:
         Filtering variance of each component per scan (``particles`` reports only the
         diagonal).
     rmse : ndarray (T,) or None
-        Position RMSE per scan, as :attr:`smcmc.filters.TrackResult.rmse`; ``None`` without
+        Position RMSE per scan, as :attr:`smcmc.result.TrackResult.rmse`; ``None`` without
         truth.
     seconds : float
         Wall time of the filtering alone (building and running ``particles.SMC``); includes the

@@ -1,6 +1,6 @@
 """Figures of a tracking run: scan points, true and estimated trajectories, last particle cloud.
 
-Pure functions: arrays (or a :class:`~smcmc.filters.TrackResult`) and a path in, a file out.
+Pure functions: arrays (or a :class:`~smcmc.result.TrackResult`) and a path in, a file out.
 They draw on a :class:`matplotlib.figure.Figure` with the Agg canvas and never touch
 ``matplotlib.pyplot``, so they change no global state and need no display.
 """
@@ -22,7 +22,7 @@ from matplotlib.patches import Ellipse
 from smcmc.io import atomic_write, check_output_path
 
 if TYPE_CHECKING:
-    from smcmc.filters import TrackResult
+    from smcmc.result import TrackResult
 
 #: Half-width of the covariance ellipse drawn when there are no particles, in standard deviations.
 ELLIPSE_SIGMAS = 2.0
@@ -160,7 +160,7 @@ def plot_track(
 
 
 def plot_result(path: str | Path, result: TrackResult, scans: Sequence[np.ndarray]) -> Path:
-    """:func:`plot_track` of a :class:`~smcmc.filters.TrackResult` and the scans it tracked."""
+    """:func:`plot_track` of a :class:`~smcmc.result.TrackResult` and the scans it tracked."""
     particles = None if result.particles is None else result.particles[-1]
     return plot_track(
         path,

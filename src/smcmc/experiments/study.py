@@ -76,7 +76,6 @@ import numpy as np
 
 from smcmc import _validation as v
 from smcmc import filters
-from smcmc.kernels.subsample import BOUND_MODES
 from smcmc.scenario import ScenarioConfig
 
 #: Bumped whenever the meaning of a resolved parameter or of a task record changes, so that old
@@ -106,29 +105,32 @@ for _f in dataclasses.fields(ScenarioConfig):
         else "number" if isinstance(_d, float) or _d is None else "array"
     )
 _SAMPLER_KINDS = {"n_iter": "int", "n_burn": "int"}
-_OPTION_KINDS = {
-    "proposal_cov": "number|array",
-    "delta": "number",
-    "gamma": "number",
-    "p": "number",
-    "bound": "str",
-    "cache": "bool",
-    "audit": "bool",
-    "n_particles": "int",
-    "variant": "str",
-    "order": "int",
-    "delayed": "bool",
-    "first_batch": "int",
-    "newton": "int",
-    "kappa": "number",
-    "rho": "number",
-    "settle": "bool",
-    "strata": "bool",
-    "guard": "number",
-}
+
+
+class _Declared(Mapping):
+    """A read-only view of the methods' declarations (:mod:`smcmc.options`), read when used, so
+    that the schema is always the registry's."""
+
+    def __init__(self, table) -> None:
+        self._table = table
+
+    def __getitem__(self, key: str) -> Any:
+        return self._table()[key]
+
+    def __iter__(self):
+        return iter(self._table())
+
+    def __len__(self) -> int:
+        return len(self._table())
+
+
+#: Kind of every method option (``"number"``, ``"bool"`` ...), from its declaration.
+_OPTION_KINDS: Mapping[str, str] = _Declared(
+    lambda: {name: o.study_kind for name, o in filters.all_options().items()}
+)
 #: Which options each method takes, as :mod:`smcmc.filters` registered them.
-METHOD_OPTIONS: Mapping[str, frozenset[str]] = MappingProxyType(
-    {name: filters.method_options(name) for name in filters.methods()}
+METHOD_OPTIONS: Mapping[str, frozenset[str]] = _Declared(
+    lambda: {name: filters.method_options(name) for name in filters.methods()}
 )
 # track's defaults are the paper's N and N_burn: read them rather than repeat them.
 _TRACK_DEFAULTS = {
@@ -601,20 +603,9 @@ def _resolve_setting(study: Study, index: int, setting: Setting) -> ResolvedSett
 
 
 def _option(key: str, val: Any) -> Any:
-    """Range checks of the method options, in the words of :func:`smcmc.track`."""
-    if key == "proposal_cov":
-        if isinstance(val, list):
-            return v.spd_matrix("proposal_cov", val, 4)
-        return v.positive_float("proposal_cov", val)
-    if key == "delta":
-        return v.open_unit_float("delta", val)
-    if key in ("gamma", "p"):
-        return v.greater_than_one(key, val)
-    if key == "bound" and val not in BOUND_MODES:
-        raise ValueError(f"bound must be one of {', '.join(BOUND_MODES)}; got {val!r}")
-    if key == "n_particles":
-        return v.positive_int("n_particles", val)
-    return val
+    """Range checks of the method options, in the words of :func:`smcmc.track` (the checks of
+    the options' declarations)."""
+    return filters.option(key).check(val)
 
 
 def _kind(where: str, val: Any, kind: str, fail) -> None:

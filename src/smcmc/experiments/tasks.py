@@ -27,9 +27,11 @@ from typing import Any
 import numpy as np
 
 from smcmc import seeds
-from smcmc.filters import to_jsonable, track
+from smcmc.filters import warm_up
 from smcmc.metrics import lost_track, nees, position_coverage
+from smcmc.result import to_jsonable
 from smcmc.scenario import ScenarioConfig, simulate
+from smcmc.tracking import track
 
 #: Credible levels of the stored coverages ``coverage50`` and ``coverage90``.
 COVERAGE_LEVELS = (0.5, 0.9)
@@ -83,22 +85,6 @@ class Task:
         return self.n_iter * sc["n_steps"] * (sc["lambda_target"] + sc["lambda_clutter"] + 1.0)
 
 
-# Methods (with their options) already compiled in this process; see _warm_up.
-_WARM: set[str] = set()
-
-
-def _warm_up(method: str, options: dict[str, Any]) -> None:
-    """Run the method once on a tiny scenario so that numba's compilation (or cache loading)
-    is not timed as part of the first real task of each worker process: ``TrackResult.seconds``
-    includes it, which would bias the wall-time ratios."""
-    key = method + json.dumps(options, sort_keys=True)
-    if key in _WARM:
-        return
-    tiny = simulate(ScenarioConfig(n_steps=1, lambda_target=5.0, lambda_clutter=5.0), seed=0)
-    track(tiny, method=method, seed=0, n_iter=2, n_burn=1, **options)
-    _WARM.add(key)
-
-
 def run_task(task: Task) -> dict[str, Any]:
     """Simulate the task's scenario, track it with the task's method, and return the record.
 
@@ -119,7 +105,7 @@ def run_task(task: Task) -> dict[str, Any]:
     """
     config = ScenarioConfig.from_dict(task.scenario)
     scenario = simulate(config, seed=scenario_seed(task.seed, task.setting_index, task.run))
-    _warm_up(task.method, task.options)
+    warm_up(task.method, task.options)
     result = track(
         scenario,
         method=task.method,

@@ -25,8 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from smcmc import _validation as v
-from smcmc.filters import Problem, _reject_unknown, register
+from smcmc.filters.registry import register
 from smcmc.kernels.laplace import (
     BIMODAL_GAP,
     INFO_GAP,
@@ -36,19 +35,26 @@ from smcmc.kernels.laplace import (
     laplace_scan,
 )
 from smcmc.models import STATE_DIM
+from smcmc.options import Option
+from smcmc.problem import Problem
 
-#: Defaults of ``method="laplace"``: as many ascent steps as the fast sampler's mode search
-#: (``smcmc.filters.FAST_DEFAULTS["newton"]``); a scan typically stops after 3-6.
-LAPLACE_DEFAULTS = {"newton": 20}
+#: ``newton`` of ``method="laplace"``: as many ascent steps as the fast sampler's mode search;
+#: a scan typically stops after 3-6.
+NEWTON = Option(
+    "newton", "int", 20,
+    "the most ascent steps of the mode search per scan (0: no search, the mean stays at the "
+    "prediction: a degenerate control that ignores where the points are)",
+    range="nonnegative", metavar="K",
+)
+#: Defaults of ``method="laplace"`` (derived from its declaration).
+LAPLACE_DEFAULTS = {"newton": NEWTON.default}
 
 
-def _laplace_options(opts: dict, problem: Problem) -> dict:
-    newton = v.nonnegative_int("newton", opts.pop("newton", LAPLACE_DEFAULTS["newton"]))
-    _reject_unknown(opts)
-    return {"newton": newton}
-
-
-@register("laplace", _laplace_options, takes=("newton",))
+@register(
+    "laplace", (NEWTON,),
+    summary="iterated Gaussian (Laplace) filter: Newton steps to the mode, its curvature as "
+    "the covariance",
+)
 def _run_laplace(
     problem: Problem, base: np.random.SeedSequence, n_iter: int, n_burn: int, opts: dict,
     tick: Callable[[int], None],

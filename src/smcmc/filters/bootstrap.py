@@ -1,0 +1,54 @@
+"""``method="bootstrap"``: the bootstrap particle filter, the sampling baseline."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from smcmc import seeds
+from smcmc.filters.registry import register
+from smcmc.kernels.pf import bootstrap_scan
+from smcmc.models import STATE_DIM
+from smcmc.options import Option
+from smcmc.problem import Problem, initial_particles
+
+#: Default particle count of the bootstrap filter.
+DEFAULT_N_PARTICLES = 500
+
+N_PARTICLES = Option(
+    "n_particles", "int", DEFAULT_N_PARTICLES, "particles of the bootstrap filter",
+    range="positive", metavar="P",
+)
+
+
+@register("bootstrap", (N_PARTICLES,), summary="bootstrap particle filter")
+def _run_bootstrap(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
+    t = problem.n_steps
+    n = opts["n_particles"]
+    theta = problem.model.measurement.kernel_params
+    particles = np.empty((t, n, STATE_DIM))
+    est = np.empty((t, STATE_DIM))
+    covs = np.empty((t, STATE_DIM, STATE_DIM))
+    ess = np.empty(t)
+    evaluations = 0
+    prev = initial_particles(problem, base, n)
+    for k in range(t):
+        a, chol_q, _ = problem.motion_matrices(k)
+        prev, est[k], covs[k], ess[k], ev = bootstrap_scan(
+            prev,
+            problem.zx[k],
+            problem.zy[k],
+            a,
+            chol_q,
+            theta,
+            seeds.generator(base, seeds.SCAN, k),
+        )
+        particles[k] = prev
+        evaluations += ev
+        tick(k + 1)
+    return {
+        "estimates": est,
+        "covariances": covs,
+        "particles": particles,
+        "evaluations": evaluations,
+        "diagnostics": {"ess": ess, "min_ess": float(ess.min())},
+    }

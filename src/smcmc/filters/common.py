@@ -1,0 +1,97 @@
+"""Pieces shared by the MCMC runners: the outer loop of Algorithm 1, sample moments,
+acceptance rates, subsample and audit summaries, and the refinement proposal's option."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from smcmc import seeds
+from smcmc.models import STATE_DIM
+from smcmc.options import Option
+from smcmc.problem import Problem, initial_particles
+
+#: Default refinement random-walk covariance, ``Sigma_q = 0.01 I`` (paper, Section "Parameters").
+DEFAULT_PROPOSAL_VAR = 0.01
+
+PROPOSAL_COV = Option(
+    "proposal_cov", "cov", DEFAULT_PROPOSAL_VAR,
+    "refinement random-walk covariance Sigma_q: a variance V (Sigma_q = V I) or a 4x4 matrix "
+    "(paper, Section 'Parameters')",
+    flag="--proposal-var", metavar="V",
+    cli_help="refinement random-walk variance, Sigma_q = V I",
+)
+
+
+def _sample_moments(kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    if kept.shape[0] < 2:  # one kept sample: no spread to estimate
+        return kept.mean(axis=0), np.zeros((STATE_DIM, STATE_DIM))
+    return kept.mean(axis=0), np.cov(kept, rowvar=False)
+
+
+def _chain(problem: Problem, base, n_keep: int, scan: Callable, tick) -> tuple:
+    """The outer loop of Algorithm 1, shared by the MCMC runners.
+
+    ``scan(k, prev, a, chol_q, q_prec, rng)`` runs scan ``k`` from the particles ``prev`` and
+    returns ``(kept, *counters)``; the kept samples become the next scan's particles. Returns
+    the particles, the estimates, the covariances and each counter stacked over the scans
+    (``(T, ...)`` arrays).
+    """
+    t = problem.n_steps
+    particles = np.empty((t, n_keep, STATE_DIM))
+    est = np.empty((t, STATE_DIM))
+    covs = np.empty((t, STATE_DIM, STATE_DIM))
+    outs = []
+    prev = initial_particles(problem, base, n_keep)
+    for k in range(t):
+        a, chol_q, q_prec = problem.motion_matrices(k)
+        kept, *out = scan(k, prev, a, chol_q, q_prec, seeds.generator(base, seeds.SCAN, k))
+        particles[k] = prev = kept
+        est[k], covs[k] = _sample_moments(kept)
+        outs.append(out)
+        tick(k + 1)
+    counters = tuple(np.stack([np.asarray(o[i]) for o in outs]) for i in range(len(outs[0])))
+    return particles, est, covs, counters
+
+
+def _acceptance(accepted: np.ndarray, n_iter: int) -> dict[str, float]:
+    """Acceptance rate per move type from the ``(T, 2)`` accepted counts."""
+    rate = accepted.sum(axis=0) / float(n_iter * accepted.shape[0])
+    return {"joint": float(rate[0]), "refine": float(rate[1])}
+
+
+def subsample_diagnostics(
+    sizes: np.ndarray, looks: np.ndarray, n_points: np.ndarray, n_burn: int
+) -> dict[str, Any]:
+    """Summaries of ``S`` and of the looks per decision, by move type and phase.
+
+    ``S / M_k`` is summarised rather than ``S`` so that scans of different sizes are comparable;
+    scans with no points are left out.
+    """
+    keep = n_points > 0
+    frac = sizes[keep] / n_points[keep, None, None]
+    out: dict[str, Any] = {}
+    for move, name in enumerate(("joint", "refine")):
+        for phase, sl in (("burn_in", slice(0, n_burn)), ("after", slice(n_burn, None))):
+            f = frac[:, sl, move]
+            key = f"{name}_{phase}"
+            if f.size == 0:
+                continue
+            out[f"mean_fraction_{key}"] = float(f.mean())
+            q = np.quantile(f, [0.1, 0.5, 0.9])
+            out[f"quantiles_fraction_{key}"] = {"q10": q[0], "q50": q[1], "q90": q[2]}
+        lk_ = looks[keep][:, :, move]
+        if lk_.size:
+            out[f"mean_looks_{name}"] = float(lk_.mean())
+            out[f"exact_fraction_{name}"] = float(np.mean(frac[:, :, move] >= 1.0))
+    return out
+
+
+def _audit_summary(disagree: np.ndarray, decisions: int) -> dict[str, Any]:
+    return {
+        "decisions": decisions,
+        "disagreements": {"joint": int(disagree[0]), "refine": int(disagree[1])},
+        "disagreement_fraction": float(disagree.sum() / max(decisions, 1)),
+    }

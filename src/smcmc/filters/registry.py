@@ -1,0 +1,214 @@
+"""The registry of methods: each one's runner and its declared options (:mod:`smcmc.options`).
+
+A method is one :func:`register` call on its runner, with the tuple of :class:`~smcmc.options.
+Option` it takes. :func:`smcmc.track` validates with :func:`resolve_options`; the command line,
+the study schema, ``smcmc bench`` and the README's options table read :func:`declared_options`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from smcmc.options import Option, resolve
+from smcmc.problem import Problem
+
+Runner = Callable[[Problem, np.random.SeedSequence, int, int, dict, Callable], dict]
+
+
+@dataclass(frozen=True)
+class Method:
+    """A registered method.
+
+    Attributes
+    ----------
+    name : str
+    runner : callable
+        ``runner(problem, base_seed, n_iter, n_burn, options, tick) -> dict``.
+    options : tuple of Option
+        Every option it takes, in the order ``--help`` and the README list them.
+    summary : str
+        One line: what the method is (the README's table and ``--help``).
+    variants : tuple of str
+        For a method with variants: their names; the option named ``variant`` selects one.
+    check : callable, optional
+        ``check(options, problem)``: checks that need the problem (after the options').
+    """
+
+    name: str
+    runner: Runner
+    options: tuple[Option, ...]
+    summary: str = ""
+    variants: tuple[str, ...] = ()
+    check: Callable[[dict, Problem], None] | None = None
+
+    def resolve(self, given: dict[str, Any]) -> dict[str, Any]:
+        """The options as used, defaults filled in; ``ValueError`` on a wrong one."""
+        return resolve(
+            self.options, given, "variant" if self.variants else None, self.variants
+        )
+
+
+_METHODS: dict[str, Method] = {}
+
+
+def register(
+    name: str,
+    options: Sequence[Option] = (),
+    summary: str = "",
+    variants: Sequence[str] = (),
+    check: Callable[[dict, Problem], None] | None = None,
+):
+    """Register a method runner under ``name`` with the options it takes."""
+
+    def deco(fn: Runner) -> Runner:
+        names = [o.name for o in options]
+        if len(set(names)) != len(names):
+            raise ValueError(f"method {name!r} declares an option twice")
+        _METHODS[name] = Method(name, fn, tuple(options), summary, tuple(variants), check)
+        return fn
+
+    return deco
+
+
+def method(name: str) -> Method:
+    """The registered method ``name``."""
+    if name not in _METHODS:
+        raise ValueError(f"method must be one of {', '.join(_METHODS)}; got {name!r}")
+    return _METHODS[name]
+
+
+def methods() -> tuple[str, ...]:
+    """Names accepted by ``track(method=...)``."""
+    return tuple(_METHODS)
+
+
+def method_options(name: str) -> frozenset[str]:
+    """The option names ``track(method=name, ...)`` accepts."""
+    return frozenset(o.name for o in method(name).options)
+
+
+def declared_options(name: str) -> tuple[Option, ...]:
+    """The options of method ``name`` as declared."""
+    return method(name).options
+
+
+def defaults(name: str, variant: str | None = None) -> dict[str, Any]:
+    """Default value of every option of ``name`` (of ``variant`` for a method with variants)."""
+    return {o.name: o.default for o in method(name).options if o.applies_to(variant)}
+
+
+def resolve_options(name: str, given: dict[str, Any], problem: Problem | None = None) -> dict:
+    """Validate ``given`` for method ``name``: its declared options, then (with a problem) the
+    method's own checks."""
+    m = method(name)
+    out = m.resolve(given)
+    if m.check is not None and problem is not None:
+        m.check(out, problem)
+    return out
+
+
+def option(name: str) -> Option:
+    """The declaration of option ``name`` (the first method's, in registration order).
+
+    Options of the same name share their kind and range across methods (checked at import by
+    :func:`_check_consistent`); only defaults and help may differ.
+    """
+    for m in _METHODS.values():
+        for o in m.options:
+            if o.name == name:
+                return o
+    raise ValueError(f"no method takes an option {name!r}")
+
+
+def all_options() -> dict[str, Option]:
+    """Every declared option name, with its first declaration."""
+    out: dict[str, Option] = {}
+    for m in _METHODS.values():
+        for o in m.options:
+            out.setdefault(o.name, o)
+    return out
+
+
+def _check_consistent() -> None:
+    seen: dict[str, Option] = {}
+    for m in _METHODS.values():
+        for o in m.options:
+            first = seen.setdefault(o.name, o)
+            same = (o.kind, o.range, o.choices, o.cli_flag) == (
+                first.kind, first.range, first.choices, first.cli_flag
+            )
+            if not same:
+                raise ValueError(
+                    f"option {o.name!r} of method {m.name!r} differs in kind, range, choices or "
+                    "flag from its first declaration"
+                )
+
+
+# ----------------------------------------------------------------------------------------------
+# Warm-up: one helper for the command line, the study runner and the benchmarks.
+
+_WARM: set[str] = set()
+
+
+def warm_up(name: str, options: dict[str, Any] | None = None) -> None:
+    """Load (or compile) the kernels of method ``name`` with ``options`` on a tiny problem, so
+    that numba's compilation (or cache loading) is not counted in the seconds of the next real
+    run. Done once per process for each (method, options); methods without a compiled kernel
+    (``kalman``) and unregistered names (the ``particles`` peer) are skipped."""
+    options = dict(options or {})
+    if name == "kalman" or name not in _METHODS:
+        return
+    key = name + json.dumps(options, sort_keys=True, default=repr)
+    if key in _WARM:
+        return
+    from smcmc.scenario import ScenarioConfig, simulate
+    from smcmc.tracking import track
+
+    tiny = simulate(ScenarioConfig(n_steps=2, lambda_target=20.0, lambda_clutter=80.0), seed=0)
+    track(tiny, method=name, seed=0, n_iter=10, n_burn=2, **options)
+    _WARM.add(key)
+
+
+# ----------------------------------------------------------------------------------------------
+# The README's options table.
+
+README_BEGIN = "<!-- options table: generated by smcmc.filters.options_table(); do not edit -->"
+README_END = "<!-- end of options table -->"
+
+
+def options_table() -> str:
+    """The Markdown table of every method's options, as the README shows it."""
+    rows = ["| method | option | values | default | meaning |", "|---|---|---|---|---|"]
+    for m in _METHODS.values():
+        if not m.options:
+            rows.append(f"| `{m.name}` | (none) | | | {m.summary} |")
+            continue
+        for i, o in enumerate(m.options):
+            who = f"`{m.name}`" if i == 0 else ""
+            name = f"`{o.name}`"
+            if o.variants is not None and m.variants:
+                name += f" ({', '.join(o.variants)} only)"
+            help_ = o.help.replace("|", "\\|")
+            rows.append(
+                f"| {who} | {name} | {o.allowed} | {o.default_text} | {help_} |"
+            )
+    return "\n".join(rows)
+
+
+def update_readme(path: str = "README.md") -> bool:
+    """Rewrite the options table between the README's markers; ``True`` if it changed."""
+    from pathlib import Path
+
+    p = Path(path)
+    text = p.read_text(encoding="utf-8")
+    start = text.index(README_BEGIN) + len(README_BEGIN)
+    end = text.index(README_END)
+    new = text[:start] + "\n" + options_table() + "\n" + text[end:]
+    if new != text:
+        p.write_text(new, encoding="utf-8")
+    return new != text

@@ -1,0 +1,36 @@
+"""``method="standard"``: sequential MCMC on the full data (paper, Algorithm 1)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from smcmc.filters.common import PROPOSAL_COV, _acceptance, _chain
+from smcmc.filters.registry import register
+from smcmc.kernels.smcmc import standard_scan
+from smcmc.problem import Problem
+
+
+@register(
+    "standard", (PROPOSAL_COV,),
+    summary="sequential MCMC on the full data (Algorithm 1), current terms cached",
+)
+def _run_standard(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
+    theta = problem.model.measurement.kernel_params
+    chol_prop = np.linalg.cholesky(opts["proposal_cov"])
+
+    def scan(k, prev, a, chol_q, q_prec, rng):
+        return standard_scan(
+            prev, problem.zx[k], problem.zy[k], a, chol_q, q_prec, chol_prop, n_iter, n_burn,
+            theta, rng,
+        )
+
+    particles, est, covs, (accepted, evaluations) = _chain(
+        problem, base, n_iter - n_burn, scan, tick
+    )
+    return {
+        "estimates": est,
+        "covariances": covs,
+        "particles": particles,
+        "evaluations": int(evaluations.sum()),
+        "acceptance": _acceptance(accepted, n_iter),
+    }

@@ -1,0 +1,118 @@
+"""The problem a filter solves: validated scans, model and prior as kernel-ready arrays."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from smcmc import _validation as v
+from smcmc import seeds
+from smcmc.models import STATE_DIM, TrackingModel
+from smcmc.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Validated inputs of a tracking run: what every method needs, as kernel-ready arrays."""
+
+    model: TrackingModel
+    zx: tuple[np.ndarray, ...]
+    zy: tuple[np.ndarray, ...]
+    prior_mean: np.ndarray
+    prior_cov: np.ndarray
+    dts: np.ndarray
+    truth: np.ndarray | None
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.zx)
+
+    @property
+    def n_points(self) -> np.ndarray:
+        return np.array([z.shape[0] for z in self.zx], dtype=np.int64)
+
+    def motion_matrices(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``A``, ``chol(Q)`` and ``Q^{-1}`` of the interval before scan ``k`` (0-based)."""
+        return _motion_matrices(self.model, float(self.dts[k]))
+
+    def points(self, k: int) -> np.ndarray:
+        return np.column_stack([self.zx[k], self.zy[k]])
+
+
+def _motion_matrices(model: TrackingModel, dt: float):
+    a = model.motion.transition_matrix(dt)
+    q = model.motion.noise_covariance(dt)
+    return a, np.linalg.cholesky(q), np.linalg.inv(q)
+
+
+def make_problem(scenario, scans, model, prior_mean, prior_cov, truth, times) -> Problem:
+    """Validate a scenario or user data into a :class:`Problem`."""
+    if scenario is not None:
+        if not isinstance(scenario, Scenario):
+            raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+        given = [
+            n
+            for n, x in (
+                ("scans", scans),
+                ("model", model),
+                ("prior_mean", prior_mean),
+                ("prior_cov", prior_cov),
+            )
+            if x is not None
+        ]
+        if given:
+            raise ValueError(f"{given[0]}: pass either a scenario or your own data, not both")
+        scans, model = scenario.scans, scenario.model
+        prior_mean, prior_cov = scenario.prior_mean, scenario.prior_cov
+        truth = scenario.truth if truth is None else truth
+        times = scenario.times if times is None else times
+    for name, x in (
+        ("scans", scans),
+        ("model", model),
+        ("prior_mean", prior_mean),
+        ("prior_cov", prior_cov),
+    ):
+        if x is None:
+            raise ValueError(f"{name} is required when no scenario is given")
+    if not isinstance(model, TrackingModel):
+        raise ValueError(f"model must be a TrackingModel, got {type(model).__name__}")
+    if isinstance(scans, np.ndarray) and scans.ndim == 2:
+        raise ValueError("scans must be a sequence of (M_k, 2) arrays, one per scan, not one array")
+    try:
+        scans = list(scans)
+    except TypeError:
+        raise ValueError("scans must be a sequence of (M_k, 2) arrays") from None
+    if not scans:
+        raise ValueError("scans must hold at least one scan")
+    zx, zy = [], []
+    for k, s in enumerate(scans):
+        pts = v.points_array(f"scans[{k}]", s)
+        zx.append(np.ascontiguousarray(pts[:, 0]))
+        zy.append(np.ascontiguousarray(pts[:, 1]))
+    n = len(scans)
+    mean = v.bounded_array("prior_mean", v.finite_array("prior_mean", prior_mean, (STATE_DIM,)))
+    cov = v.bounded_array("prior_cov", v.spd_matrix("prior_cov", prior_cov, STATE_DIM))
+    if truth is not None:
+        truth = v.finite_array("truth", truth, (n, STATE_DIM))
+    dts = np.full(n, model.motion.dt)
+    if times is not None:
+        t = v.finite_array("times", times, (n,))
+        steps = np.diff(t)
+        if np.any(steps <= 0):
+            raise ValueError("times must be strictly increasing")
+        model.motion.check_intervals(steps, "times")
+        dts[1:] = steps
+    dts.setflags(write=False)
+    # The model's constants and bounds are cached on first use and cost a scipy search: derive
+    # them here, so that a run's seconds are the filtering's alone.
+    meas = model.measurement
+    _ = meas.kernel_params, meas.hessian_bound, meas.third_derivative_bound
+    return Problem(model, tuple(zx), tuple(zy), mean, cov, dts, truth)
+
+
+def initial_particles(problem: Problem, base: np.random.SeedSequence, n: int) -> np.ndarray:
+    """``n`` draws from the prior of ``x_0``, on their own seed stream."""
+    rng = seeds.generator(base, seeds.INIT)
+    return rng.multivariate_normal(problem.prior_mean, problem.prior_cov, size=n, method="cholesky")
+
