@@ -83,32 +83,11 @@ def _decide(model, pts, x, xs, psi, e, bound=ks.BOUND_TAYLOR, seed=0):
         gstat[3],
     )
     proxy_mean = (gstat[0] * (xs[0] - x[0]) + gstat[1] * (xs[1] - x[1])) / m
+    q = ks.Decision(x[0], x[1], xs[0], xs[1], psi, r, proxy_mean)
+    ws = ks.subsample_work(m, False, 64)
     acc, s, w, _ = ks.decide(
-        zx,
-        zy,
-        x[0],
-        x[1],
-        xs[0],
-        xs[1],
-        psi,
-        r,
-        proxy_mean,
-        gx,
-        gy,
-        theta,
-        0.1,
-        1.2,
-        2.0,
-        np.arange(m),
-        np.empty(64),
-        np.full(1, 64),
+        zx, zy, gx, gy, theta, q, ks.Stopping(0.1, 1.2, 2.0), ws, True,
         np.random.default_rng(seed),
-        True,
-        np.empty(m),
-        np.full(m, -1, dtype=np.int64),
-        0,
-        np.empty(m),
-        np.empty(m),
     )
     return bool(acc), int(s), int(w)
 

@@ -74,7 +74,15 @@ from smcmc.kernels.proxy import (
     residual_range,
     split_exact,
 )
-from smcmc.kernels.subsample import UNIFORM_BLOCK, decide_packed, look_schedule
+from smcmc.kernels.subsample import (
+    GEN,
+    Decision,
+    Schedule,
+    SubsampleWork,
+    decide_packed,
+    look_schedule,
+    subsample_work,
+)
 
 
 class ScreenConfig(NamedTuple):
@@ -198,14 +206,11 @@ def screened_scan(
     pts = pack_points(zx, zy)
     sums = np.zeros(5)
     coef = np.zeros(5)
-    perm = np.arange(m)
-    ubuf = np.empty(UNIFORM_BLOCK)
-    upos = np.full(1, UNIFORM_BLOCK)
-    cache_gen = np.full(m, -1, dtype=np.int64)
-    gen = 0
-    prop_buf = np.empty(m)
-    rbuf = np.empty(m)
+    ws = subsample_work(m, True)
+    perm, cache_gen, prop_buf = ws.perm, ws.cache_gen, ws.prop_buf
+    gen = ws.cursor[GEN]
     ends, logs = look_schedule(m, cfg.first_batch, cfg.gamma, cfg.delta, cfg.p)
+    sched = Schedule(ends, logs)
     tb = np.empty(m)
     exact_buf = np.empty(m)
     perm_rest = np.arange(m)
@@ -218,7 +223,7 @@ def screened_scan(
     n_exact = 0
     rest_bound = bound
     ball = 0.0
-    ends_rest, logs_rest = ends, logs
+    sched_rest = sched
     xprev = np.empty(4)
     x = np.empty(4)
     xprev_s = np.empty(4)
@@ -336,23 +341,28 @@ def screened_scan(
                                 r_bound = residual_range(
                                     cfg.order, rest_bound, x[0], x[1], xs[0], xs[1], e0, e1
                                 )
-                                acc, s_rest, w, ev2 = decide_packed(
-                                    pts[n_exact:], theta, x[0], x[1], xs[0], xs[1], coef, 0.0,
-                                    shift / m_rest, r_bound, ends_rest, logs_rest,
-                                    perm_rest[:m_rest], ubuf, upos, rng, cfg.cache,
-                                    cache_gen[n_exact:], gen, prop_buf, rbuf,
+                                ws_rest = SubsampleWork(
+                                    perm_rest[:m_rest], ws.uniforms, ws.cursor, ws.cache_val,
+                                    cache_gen[n_exact:], prop_buf, ws.rbuf,
                                 )
-                                ev += ev2
+                                q = Decision(
+                                    x[0], x[1], xs[0], xs[1], 0.0, r_bound, shift / m_rest
+                                )
+                                verdict = decide_packed(
+                                    pts[n_exact:], theta, coef, q, sched_rest, ws_rest,
+                                    cfg.cache, rng,
+                                )
+                                acc, s_rest, w = verdict.accept, verdict.size, verdict.looks
+                                ev += verdict.evaluations
                             s = n_exact + s_rest
                         else:
                             r_bound = residual_range(
                                 cfg.order, bound, x[0], x[1], xs[0], xs[1], e0, e1
                             )
-                            acc, s, w, ev = decide_packed(
-                                pts, theta, x[0], x[1], xs[0], xs[1], coef, psi, proxy_mean,
-                                r_bound, ends, logs, perm, ubuf, upos, rng, cfg.cache,
-                                cache_gen, gen, prop_buf, rbuf,
-                            )
+                            q = Decision(x[0], x[1], xs[0], xs[1], psi, r_bound, proxy_mean)
+                            verdict = decide_packed(pts, theta, coef, q, sched, ws, cfg.cache, rng)
+                            acc, s, w = verdict.accept, verdict.size, verdict.looks
+                            ev = verdict.evaluations
                             drawn += s
                             stages += 1
                         looks[it, move] = w
@@ -365,7 +375,8 @@ def screened_scan(
                                 disagreements[move] += 1
                         if acc and cfg.cache:
                             # The proposal's terms just computed are the new state's: keep them.
-                            gen += 1
+                            ws.cursor[GEN] += 1
+                            gen = ws.cursor[GEN]
                             if inside:
                                 for i in range(n_exact):
                                     pts[i, CACHED] = exact_buf[i]
@@ -397,6 +408,7 @@ def screened_scan(
             ends_rest, logs_rest = look_schedule(
                 m - n_exact, cfg.first_batch, cfg.gamma, cfg.delta, cfg.p
             )
+            sched_rest = Schedule(ends_rest, logs_rest)
             expansion_evaluations += m
             split = True
         if it + 1 == check_at and screen and cfg.guard > 0.0 and (

@@ -8,11 +8,14 @@ from numba import njit
 from smcmc.kernels.likelihood import loglik_sum
 from smcmc.kernels.moves import affine_noise, joint_draw, predict, propose, refine_threshold
 from smcmc.kernels.subsample import (
-    UNIFORM_BLOCK,
+    GEN,
+    Decision,
+    Stopping,
     decide,
     exact_gap,
     expansion_gradients,
     range_bound,
+    subsample_work,
 )
 
 
@@ -121,14 +124,9 @@ def subsampled_scan(
     disagreements = np.zeros(2, dtype=np.int64)
     evaluations = 0
     gradient_evaluations = 0
-    perm = np.arange(m)
-    ubuf = np.empty(UNIFORM_BLOCK)
-    upos = np.full(1, UNIFORM_BLOCK)
-    cache_val = np.empty(m)
-    cache_gen = np.full(m, -1, dtype=np.int64)
-    gen = 0
-    prop_buf = np.empty(m)
-    rbuf = np.empty(m)
+    ws = subsample_work(m, False)
+    perm, cache_val, cache_gen, prop_buf = ws.perm, ws.cache_val, ws.cache_gen, ws.prop_buf
+    rule = Stopping(delta, gamma, p)
     gx = np.empty(m)
     gy = np.empty(m)
     gstat = np.zeros(4)
@@ -163,11 +161,9 @@ def subsampled_scan(
                     gstat[2], gstat[3],
                 )
                 proxy_mean = (gstat[0] * (xs[0] - x[0]) + gstat[1] * (xs[1] - x[1])) / m
-                acc, s, w, ev = decide(
-                    zx, zy, x[0], x[1], xs[0], xs[1], psi, r_bound, proxy_mean, gx, gy, theta,
-                    delta, gamma, p, perm, ubuf, upos, rng, use_cache, cache_val, cache_gen,
-                    gen, prop_buf, rbuf,
-                )
+                q = Decision(x[0], x[1], xs[0], xs[1], psi, r_bound, proxy_mean)
+                verdict = decide(zx, zy, gx, gy, theta, q, rule, ws, use_cache, rng)
+                acc, s, w, ev = verdict.accept, verdict.size, verdict.looks, verdict.evaluations
                 sizes[it, move] = s
                 looks[it, move] = w
                 evaluations += ev
@@ -175,7 +171,8 @@ def subsampled_scan(
                     disagreements[move] += 1
                 if acc and use_cache:
                     # The proposal's terms just computed are the new state's: keep them.
-                    gen += 1
+                    ws.cursor[GEN] += 1
+                    gen = ws.cursor[GEN]
                     for t in range(s):
                         cache_val[perm[t]] = prop_buf[t]
                         cache_gen[perm[t]] = gen

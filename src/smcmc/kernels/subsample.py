@@ -19,6 +19,7 @@ gradient sum, so no step of a decision costs ``O(M)``.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -31,6 +32,141 @@ BOUND_MODES = {"taylor": BOUND_TAYLOR, "data-free": BOUND_DATA_FREE, "tighter": 
 
 #: Uniforms drawn per refill of the bulk buffer used for the without-replacement draws.
 UNIFORM_BLOCK = 4096
+#: Slots of :attr:`SubsampleWork.cursor`: the read position in the uniform buffer, and the
+#: generation that marks the cached terms of the current state as valid.
+UPOS, GEN = 0, 1
+
+
+class SubsampleWork(NamedTuple):
+    """Buffers of the subsampled decisions of one scan, made once by :func:`subsample_work`.
+
+    A NamedTuple of arrays: passing it to a compiled function costs what passing its arrays
+    does, and the arrays stay writable. The record itself is immutable, so the two scalars that
+    change between decisions live in the small array :attr:`cursor`.
+
+    Attributes
+    ----------
+    perm : (M,) int64
+        Index permutation; positions ``[0, S)`` hold the points drawn by the last decision. It
+        persists between decisions: a partial Fisher-Yates shuffle from any permutation is
+        uniform.
+    uniforms : (B,) float64
+        Bulk buffer of uniforms, refilled from the generator when it is used up.
+    cursor : (2,) int64
+        ``cursor[UPOS]``: the next unread position of :attr:`uniforms` (``B`` when a refill is
+        due); ``cursor[GEN]``: the cache generation, see :attr:`cache_gen`.
+    cache_val : (M,) float64
+        Cached terms ``l_i(x)`` of the current state (:func:`decide`; :func:`decide_packed`
+        keeps them in a column of the packed points and leaves this empty).
+    cache_gen : (M,) int64
+        ``cache_gen[i] == cursor[GEN]`` where the cached term of point ``i`` is valid.
+    prop_buf : (M,) float64
+        Terms ``l_i(x*)`` of the proposal in draw order.
+    rbuf : (M,) float64
+        Residuals ``r_i`` in draw order.
+    """
+
+    perm: np.ndarray
+    uniforms: np.ndarray
+    cursor: np.ndarray
+    cache_val: np.ndarray
+    cache_gen: np.ndarray
+    prop_buf: np.ndarray
+    rbuf: np.ndarray
+
+
+class Decision(NamedTuple):
+    """What one subsampled MH decision is asked: move ``x -> x*`` against ``psi``.
+
+    Attributes
+    ----------
+    x0, x1 : float
+        Position of the current state ``x``.
+    xs0, xs1 : float
+        Position of the proposal ``x*``.
+    psi : float
+        The threshold ``psi`` in mean form (``M psi`` divided by ``M``).
+    rng_bound : float
+        ``R``, the range bound of the residuals (:func:`range_bound`).
+    proxy_mean : float
+        ``(1/M) sum_i wp_i``, the proxies' mean over all points.
+    """
+
+    x0: float
+    x1: float
+    xs0: float
+    xs1: float
+    psi: float
+    rng_bound: float
+    proxy_mean: float
+
+
+class Stopping(NamedTuple):
+    """The stopping rule's constants (paper, Section "Parameters").
+
+    Attributes
+    ----------
+    delta : float
+        Total error probability ``delta`` of a decision.
+    gamma : float
+        Batch growth factor, ``b <- ceil(gamma S)``.
+    p : float
+        Exponent of the per-look split ``delta_w = (p - 1) / (p w^p) delta``.
+    """
+
+    delta: float
+    gamma: float
+    p: float
+
+
+class Schedule(NamedTuple):
+    """Batch ends and ``log(3 / delta_w)`` of every look, from :func:`look_schedule`.
+
+    Attributes
+    ----------
+    ends : (W,) int64
+        ``S_1 < S_2 < ... < S_W = M``.
+    logs : (W,) float64
+        ``log(3 / delta_w)`` for ``w = 1 .. W``.
+    """
+
+    ends: np.ndarray
+    logs: np.ndarray
+
+
+class Verdict(NamedTuple):
+    """The outcome of one subsampled decision.
+
+    Attributes
+    ----------
+    accept : bool
+        ``Lambda + proxy_mean > psi``.
+    size : int
+        Points drawn, ``S_{m,k}``.
+    looks : int
+        Batches looked at, ``w``.
+    evaluations : int
+        Terms ``l_i`` computed (cache hits excluded).
+    """
+
+    accept: bool
+    size: int
+    looks: int
+    evaluations: int
+
+
+@njit(cache=True)
+def subsample_work(m: int, packed: bool, block: int = UNIFORM_BLOCK) -> SubsampleWork:
+    """A fresh :class:`SubsampleWork` for ``m`` points: identity permutation, an empty uniform
+    buffer (refilled at the first draw), every cached term invalid. ``packed``: the cached terms
+    live in the packed points (:func:`decide_packed`), so :attr:`~SubsampleWork.cache_val` is
+    left empty."""
+    cursor = np.zeros(2, dtype=np.int64)
+    cursor[UPOS] = block
+    return SubsampleWork(
+        np.arange(m), np.empty(block), cursor, np.empty(0 if packed else m),
+        np.full(m, -1, dtype=np.int64), np.empty(m), np.empty(m),
+    )
 
 
 @njit(inline="always")
@@ -91,37 +227,34 @@ def range_bound(
 
 @njit(cache=True)
 def decide(
-    zx: np.ndarray, zy: np.ndarray, x0: float, x1: float, xs0: float, xs1: float,
-    psi: float, rng_bound: float, proxy_mean: float, gx: np.ndarray, gy: np.ndarray,
-    theta: np.ndarray, delta: float, gamma: float, p: float,
-    perm: np.ndarray, ubuf: np.ndarray, upos: np.ndarray, rng,
-    use_cache: bool, cache_val: np.ndarray, cache_gen: np.ndarray, gen: int,
-    prop_buf: np.ndarray, rbuf: np.ndarray,
-):
+    zx: np.ndarray, zy: np.ndarray, gx: np.ndarray, gy: np.ndarray, theta: np.ndarray,
+    q: Decision, rule: Stopping, ws: SubsampleWork, use_cache: bool, rng,
+) -> Verdict:
     """One subsampled MH decision (Algorithm 3).
 
     Parameters
     ----------
     zx, zy : the scan's points.
-    x0, x1, xs0, xs1 : positions of the current and proposed states.
-    psi : the threshold ``psi`` in mean form (``M psi`` divided by ``M``).
-    rng_bound : ``R``, from :func:`range_bound`.
-    proxy_mean : ``(1/M) sum_i wp_i = G^T H(x* - x) / M``.
     gx, gy : per-point gradients at the expansion point.
-    perm : index permutation; positions ``[0, S)`` hold the points drawn so far. It persists
-        between decisions: a partial Fisher-Yates shuffle from any permutation is uniform.
-    ubuf, upos : bulk buffer of uniforms and its read position (refilled from ``rng``).
-    use_cache, cache_val, cache_gen, gen : terms ``l_i(x)`` of the current state are reused
-        when ``cache_gen[i] == gen``, and stored when computed.
-    prop_buf, rbuf : work buffers of length ``M`` (``l_i(x*)`` and ``r_i`` in draw order).
+    theta : likelihood constants (:mod:`smcmc.kernels.likelihood`).
+    q : :class:`Decision`, the move and its threshold.
+    rule : :class:`Stopping`, the constants ``delta, gamma, p``.
+    ws : :class:`SubsampleWork`; its permutation, uniforms and cursor move on, and with
+        ``use_cache`` the terms ``l_i(x)`` of the current state are reused where valid and
+        stored where computed.
+    use_cache : reuse and store the current state's terms.
+    rng : numpy ``Generator``, refills the uniform buffer.
 
     Returns
     -------
-    accept : bool, ``Lambda + proxy_mean > psi``.
-    s : points drawn, ``S_{m,k}``.
-    looks : batches looked at, ``w``.
-    evaluations : terms ``l_i`` computed (cache hits excluded).
+    Verdict
     """
+    x0, x1, xs0, xs1 = q.x0, q.x1, q.xs0, q.xs1
+    psi, rng_bound, proxy_mean = q.psi, q.rng_bound, q.proxy_mean
+    delta, gamma, p = rule.delta, rule.gamma, rule.p
+    perm, ubuf, cursor = ws.perm, ws.uniforms, ws.cursor
+    cache_val, cache_gen, prop_buf, rbuf = ws.cache_val, ws.cache_gen, ws.prop_buf, ws.rbuf
+    gen = cursor[GEN]
     m = zx.shape[0]
     s = 0
     b = 1
@@ -136,11 +269,11 @@ def decide(
         # Draw the batch without replacement and evaluate its proxy-corrected terms.
         bsum = 0.0
         for t in range(s, b):
-            if upos[0] == ubuf.shape[0]:
+            if cursor[UPOS] == ubuf.shape[0]:
                 ubuf[:] = rng.random(ubuf.shape[0])
-                upos[0] = 0
-            j = t + int(ubuf[upos[0]] * (m - t))
-            upos[0] += 1
+                cursor[UPOS] = 0
+            j = t + int(ubuf[cursor[UPOS]] * (m - t))
+            cursor[UPOS] += 1
             i = perm[j]
             perm[j] = perm[t]
             perm[t] = i
@@ -165,7 +298,7 @@ def decide(
         c = bernstein_radius(var, s, rng_bound, look_delta(w, delta, p))
         gap = mean + proxy_mean - psi
         if abs(gap) >= c or s == m:
-            return gap > 0.0, s, w, evaluations
+            return Verdict(gap > 0.0, s, w, evaluations)
         b = min(m, int(math.ceil(gamma * s)))  # noqa: RUF046 (keeps numba typing integral)
 
 
@@ -231,23 +364,27 @@ def look_schedule(m: int, first: int, gamma: float, delta: float, p: float):
 
 @njit(cache=True)
 def decide_packed(
-    pts: np.ndarray, theta: np.ndarray, x0: float, x1: float, xs0: float, xs1: float,
-    coef: np.ndarray, psi: float, proxy_mean: float, rng_bound: float,
-    ends: np.ndarray, logs: np.ndarray, perm: np.ndarray, ubuf: np.ndarray, upos: np.ndarray,
-    rng, use_cache: bool, cache_gen: np.ndarray, gen: int, prop_buf: np.ndarray,
-    rbuf: np.ndarray,
-):
+    pts: np.ndarray, theta: np.ndarray, coef: np.ndarray, q: Decision, sched: Schedule,
+    ws: SubsampleWork, use_cache: bool, rng,
+) -> Verdict:
     """One subsampled decision, as :func:`decide`, on packed points with any-order proxies.
 
     The residual of point ``i`` is ``r_i = l_i(x*) - l_i(x) - P_i . coef`` (see
-    :mod:`smcmc.kernels.proxy`); the decision is ``mean_i r_i + proxy_mean > psi``. The current
-    state's cached terms live in column ``CACHED`` of ``pts``, valid where
-    ``cache_gen[i] == gen``. ``ends`` and ``logs`` come from :func:`look_schedule`.
+    :mod:`smcmc.kernels.proxy`); the decision is ``mean_i r_i + q.proxy_mean > q.psi``. The
+    current state's cached terms live in column ``CACHED`` of ``pts``, valid where
+    ``ws.cache_gen[i] == ws.cursor[GEN]``; ``ws.cache_val`` is not used. ``sched`` comes from
+    :func:`look_schedule`.
 
     Returns
     -------
-    accept, s, looks, evaluations : as :func:`decide`.
+    Verdict
     """
+    x0, x1, xs0, xs1 = q.x0, q.x1, q.xs0, q.xs1
+    psi, rng_bound, proxy_mean = q.psi, q.rng_bound, q.proxy_mean
+    ends, logs = sched.ends, sched.logs
+    perm, ubuf, cursor = ws.perm, ws.uniforms, ws.cursor
+    cache_gen, prop_buf, rbuf = ws.cache_gen, ws.prop_buf, ws.rbuf
+    gen = cursor[GEN]
     m = pts.shape[0]
     s = 0
     w = 0
@@ -262,11 +399,11 @@ def decide_packed(
         # through inline helpers: with the helpers the fast variant ran 30 % slower at 2500
         # points (1.27 against 0.96 ms a scan, measured).
         for t in range(s, b):
-            if upos[0] == ubuf.shape[0]:
+            if cursor[UPOS] == ubuf.shape[0]:
                 ubuf[:] = rng.random(ubuf.shape[0])
-                upos[0] = 0
-            j = t + int(ubuf[upos[0]] * (m - t))
-            upos[0] += 1
+                cursor[UPOS] = 0
+            j = t + int(ubuf[cursor[UPOS]] * (m - t))
+            cursor[UPOS] += 1
             i = perm[j]
             perm[j] = perm[t]
             perm[t] = i
@@ -293,4 +430,4 @@ def decide_packed(
         c = math.sqrt(2.0 * var * lg / s) + 3.0 * rng_bound * lg / s
         gap = mean + proxy_mean - psi
         if abs(gap) >= c or s == m:
-            return gap > 0.0, s, w, evaluations
+            return Verdict(gap > 0.0, s, w, evaluations)
