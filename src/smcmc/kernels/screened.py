@@ -134,12 +134,32 @@ GUARD_NONE, GUARD_BIMODAL, GUARD_FEW_POINTS, GUARD_STAGE2 = 0, 1, 2, 3
 BALL_SDS = 4.0
 
 
+class Strata(NamedTuple):
+    """The split of the points after an expansion (:func:`build_strata`).
+
+    Attributes
+    ----------
+    n_exact : int
+        Rows ``[0, n_exact)`` of the packed points form the exact stratum, summed in full.
+    rest_bound : float
+        The bound that replaces the global one for the subsampled rest.
+    ball : float
+        Radius around ``e`` within which the per-point bounds hold (0: no split).
+    """
+
+    n_exact: int
+    rest_bound: float
+    ball: float
+
+
 @njit(cache=True)
-def _stratify(
+def build_strata(
     pts: np.ndarray, cache_gen: np.ndarray, tb: np.ndarray, sums: np.ndarray, e0: float,
     e1: float, theta: np.ndarray, bound: float, budget: float,
-) -> tuple[int, float, float]:
-    """Split the points after an expansion: ``(n_exact, rest_bound, ball)``.
+) -> Strata:
+    """Split the points after an expansion (strata step): the rows are reordered so that the
+    exact stratum comes first, ``cache_gen`` moving with them, and ``tb`` receives the
+    per-point bounds.
 
     ``ball`` is the radius around ``e`` within which the per-point bounds hold: ``BALL_SDS``
     times the surrogate's largest standard deviation. ``budget`` is the mean number of points a
@@ -149,16 +169,184 @@ def _stratify(
     a, b, c = -sums[2], -sums[3], -sums[4]
     det = a * c - b * b
     if a <= 0.0 or det <= 0.0:
-        return 0, bound, 0.0  # no curvature, no scale: keep the global bound
+        return Strata(0, bound, 0.0)  # no curvature, no scale: keep the global bound
     lam_min = 0.5 * (a + c) - np.sqrt(0.25 * (a - c) ** 2 + b * b)
     if lam_min <= 0.0:
-        return 0, bound, 0.0
+        return Strata(0, bound, 0.0)
     ball = BALL_SDS / np.sqrt(lam_min)
     tr = 0.5 * (theta[0] + theta[2])
     lam_max = tr + np.sqrt(tr * tr - (theta[0] * theta[2] - theta[1] * theta[1]))
     point_bounds(pts, e0, e1, theta, lam_max, ball, tb)
     n_exact, rest = split_exact(pts, cache_gen, tb, bound, budget)
-    return n_exact, rest, ball
+    return Strata(n_exact, rest, ball)
+
+
+class FirstExpansion(NamedTuple):
+    """The first expansion point of a scan (:func:`first_expansion`).
+
+    Attributes
+    ----------
+    e0, e1 : float
+        The expansion point ``e``: the mode found, or the predicted mean with ``newton = 0``.
+    passes : int
+        Passes over the points the mode search made (each visits all ``M``).
+    gap : float
+        Log Laplace mass of the chosen mode minus that of a second local maximum (``inf``
+        if none was found).
+    target : float
+        Expected target points ``sum_i w_i`` at the mode.
+    """
+
+    e0: float
+    e1: float
+    passes: int
+    gap: float
+    target: float
+
+
+@njit(cache=True)
+def first_expansion(
+    prev: np.ndarray, a: np.ndarray, chol_q: np.ndarray, pts: np.ndarray, theta: np.ndarray,
+    newton: int, sums: np.ndarray,
+) -> FirstExpansion:
+    """Expand at the mode of the position posterior under the Gaussian predictive of ``prev``
+    (first-expansion step, :func:`~smcmc.kernels.mode.find_mode`); ``sums`` receives the
+    surrogate's coefficient sums at ``e``. Needs at least one point."""
+    pred_moments = np.empty(5)
+    predictive_moments(prev, a, chol_q, pred_moments)
+    mode = np.empty(8)
+    n_passes = find_mode(pts, theta, pred_moments, newton, MODE_TOL, sums, mode)
+    return FirstExpansion(mode[0], mode[1], n_passes, mode[6], mode[7])
+
+
+@njit(cache=True)
+def first_guard(gap: float, target: float) -> int:
+    """The guard's decision before the first move (guard step): :data:`GUARD_BIMODAL` for a
+    second mode within :data:`BIMODAL_GAP` nats, :data:`GUARD_FEW_POINTS` for fewer than
+    :data:`GUARD_MIN_TARGET` expected target points, else :data:`GUARD_NONE`."""
+    if gap < BIMODAL_GAP:
+        return GUARD_BIMODAL
+    if target < GUARD_MIN_TARGET:
+        return GUARD_FEW_POINTS
+    return GUARD_NONE
+
+
+@njit(inline="always")
+def stage2_guard(passes: int, accepts: int, guard: float) -> bool:
+    """The guard's decision at mid burn-in (guard step): switch the screen off when at least
+    :data:`GUARD_MIN_PASSES` proposals passed it and the second stage accepted fewer than a
+    fraction ``guard`` of them."""
+    return passes >= GUARD_MIN_PASSES and accepts < guard * passes
+
+
+class Screen(NamedTuple):
+    """The first stage's outcome (:func:`screen_step`).
+
+    Attributes
+    ----------
+    passed : bool
+        The proposal goes on to the second stage.
+    psi : float
+        The second stage's threshold in mean form.
+    proxy_mean : float
+        The proxies' mean the second stage adds to its residuals' mean.
+    """
+
+    passed: bool
+    psi: float
+    proxy_mean: float
+
+
+@njit(inline="always")
+def screen_step(screen: bool, total: float, threshold: float, m: int, rng) -> Screen:
+    """The first stage of a move (screen step).
+
+    With ``screen``: pass with probability ``min(1, exp(total - threshold))``, where
+    ``threshold = M psi`` holds the prior terms and ``log u`` and ``total`` is the proxy sum
+    ``P``; a proposal that passes is corrected against ``log u' / M`` with a fresh uniform, the
+    proxies already spent. Without: every proposal passes, to a single stage against
+    ``threshold / M`` with the proxies' mean ``total / M``.
+    """
+    if screen:
+        passed = total > threshold
+        psi = np.log(rng.random()) / m if passed else 0.0
+        return Screen(passed, psi, 0.0)
+    return Screen(True, threshold / m, total / m)
+
+
+class StratumSum(NamedTuple):
+    """The exact stratum's part of a second stage (:func:`exact_stratum`).
+
+    Attributes
+    ----------
+    shift : float
+        ``sum_E r_i + M (proxy_mean - psi)``: the rest's residuals must beat ``-shift``.
+    evaluations : int
+        Terms ``l_i`` computed (cache hits excluded).
+    """
+
+    shift: float
+    evaluations: int
+
+
+@njit(cache=True)
+def exact_stratum(
+    pts: np.ndarray, theta: np.ndarray, coef: np.ndarray, q: Decision, n_exact: int,
+    ws: SubsampleWork, use_cache: bool, exact_buf: np.ndarray,
+) -> StratumSum:
+    """Sum the residuals of rows ``[0, n_exact)`` exactly (correct step, exact stratum),
+    reusing and storing the current state's cached terms as :func:`decide_packed` does, and
+    writing the proposal's terms to ``exact_buf``. ``q.rng_bound`` is not used."""
+    m = pts.shape[0]
+    x0, x1, xs0, xs1 = q.x0, q.x1, q.xs0, q.xs1
+    cache_gen = ws.cache_gen
+    gen = ws.cursor[GEN]
+    shift = m * (q.proxy_mean - q.psi)
+    ev = 0
+    # Written out like decide_packed's loop (its comment says why).
+    for i in range(n_exact):
+        lp = log_term(pts[i, 0] - xs0, pts[i, 1] - xs1, theta)
+        ev += 1
+        if use_cache and cache_gen[i] == gen:
+            lc = pts[i, CACHED]
+        else:
+            lc = log_term(pts[i, 0] - x0, pts[i, 1] - x1, theta)
+            ev += 1
+            if use_cache:
+                pts[i, CACHED] = lc
+                cache_gen[i] = gen
+        exact_buf[i] = lp
+        shift += lp - lc - (
+            pts[i, 2] * coef[0] + pts[i, 3] * coef[1]
+            + pts[i, 4] * coef[2] + pts[i, 5] * coef[3]
+            + pts[i, 6] * coef[4]
+        )
+    return StratumSum(shift, ev)
+
+
+@njit(cache=True)
+def commit_cache(
+    pts: np.ndarray, ws: SubsampleWork, s: int, n_exact: int, perm_rest: np.ndarray,
+    exact_buf: np.ndarray, inside: bool,
+) -> None:
+    """After an accepted second stage, keep the proposal's terms just computed as the new
+    state's: a new cache generation, valid for the ``s`` points drawn (the exact stratum and
+    the rest's draws in ``perm_rest`` when ``inside``, else the draws in ``ws.perm``)."""
+    cache_gen, prop_buf, perm = ws.cache_gen, ws.prop_buf, ws.perm
+    ws.cursor[GEN] += 1
+    gen = ws.cursor[GEN]
+    if inside:
+        for i in range(n_exact):
+            pts[i, CACHED] = exact_buf[i]
+            cache_gen[i] = gen
+        for t in range(s - n_exact):
+            row = n_exact + perm_rest[t]
+            pts[row, CACHED] = prop_buf[t]
+            cache_gen[row] = gen
+    else:
+        for t in range(s):
+            pts[perm[t], CACHED] = prop_buf[t]
+            cache_gen[perm[t]] = gen
 
 
 @njit(cache=True)
@@ -207,8 +395,7 @@ def screened_scan(
     sums = np.zeros(5)
     coef = np.zeros(5)
     ws = subsample_work(m, True)
-    perm, cache_gen, prop_buf = ws.perm, ws.cache_gen, ws.prop_buf
-    gen = ws.cursor[GEN]
+    cache_gen, prop_buf = ws.cache_gen, ws.prop_buf
     ends, logs = look_schedule(m, cfg.first_batch, cfg.gamma, cfg.delta, cfg.p)
     sched = Schedule(ends, logs)
     tb = np.empty(m)
@@ -238,18 +425,12 @@ def screened_scan(
     screen = cfg.delayed
     guard_state = 0
     if m > 0:
-        pred_moments = np.empty(5)
-        predictive_moments(prev, a, chol_q, pred_moments)
-        mode = np.empty(8)
-        n_passes = find_mode(pts, theta, pred_moments, cfg.newton, MODE_TOL, sums, mode)
-        expansion_evaluations += m * n_passes
-        expansions += n_passes
-        e0, e1 = mode[0], mode[1]
+        first = first_expansion(prev, a, chol_q, pts, theta, cfg.newton, sums)
+        expansion_evaluations += m * first.passes
+        expansions += first.passes
+        e0, e1 = first.e0, first.e1
         if screen and cfg.guard > 0.0:
-            if mode[6] < BIMODAL_GAP:
-                guard_state = GUARD_BIMODAL
-            elif mode[7] < GUARD_MIN_TARGET:
-                guard_state = GUARD_FEW_POINTS
+            guard_state = first_guard(first.gap, first.target)
             if guard_state != GUARD_NONE:
                 screen = False
                 exact_stage2 = True
@@ -289,14 +470,7 @@ def screened_scan(
             else:
                 move_coefficients(cfg.order, x[0], x[1], xs[0], xs[1], e0, e1, coef)
                 total = proxy_sum(sums, coef)
-                if screen:
-                    passed = total > threshold
-                    psi = np.log(rng.random()) / m if passed else 0.0
-                    proxy_mean = 0.0
-                else:
-                    passed = True
-                    psi = threshold / m
-                    proxy_mean = total / m
+                passed, psi, proxy_mean = screen_step(screen, total, threshold, m, rng)
                 acc = False
                 s = 0
                 if passed:
@@ -314,33 +488,18 @@ def screened_scan(
                         if inside:
                             # Exact stratum, then the rest against the shifted threshold:
                             # sum_E r + sum_rest r + M (proxy_mean - psi) > 0.
-                            shift = m * (proxy_mean - psi)
-                            ev = 0
-                            # Written out like decide_packed's loop (its comment says why).
-                            for i in range(n_exact):
-                                lp = log_term(pts[i, 0] - xs[0], pts[i, 1] - xs[1], theta)
-                                ev += 1
-                                if cfg.cache and cache_gen[i] == gen:
-                                    lc = pts[i, CACHED]
-                                else:
-                                    lc = log_term(pts[i, 0] - x[0], pts[i, 1] - x[1], theta)
-                                    ev += 1
-                                    if cfg.cache:
-                                        pts[i, CACHED] = lc
-                                        cache_gen[i] = gen
-                                exact_buf[i] = lp
-                                shift += lp - lc - (
-                                    pts[i, 2] * coef[0] + pts[i, 3] * coef[1]
-                                    + pts[i, 4] * coef[2] + pts[i, 5] * coef[3]
-                                    + pts[i, 6] * coef[4]
-                                )
+                            r_bound = residual_range(
+                                cfg.order, rest_bound, x[0], x[1], xs[0], xs[1], e0, e1
+                            )
+                            q = Decision(x[0], x[1], xs[0], xs[1], psi, r_bound, proxy_mean)
+                            part = exact_stratum(
+                                pts, theta, coef, q, n_exact, ws, cfg.cache, exact_buf
+                            )
+                            shift, ev = part.shift, part.evaluations
                             m_rest = m - n_exact
                             if m_rest == 0:
                                 acc, s_rest, w = shift > 0.0, 0, 0
                             else:
-                                r_bound = residual_range(
-                                    cfg.order, rest_bound, x[0], x[1], xs[0], xs[1], e0, e1
-                                )
                                 ws_rest = SubsampleWork(
                                     perm_rest[:m_rest], ws.uniforms, ws.cursor, ws.cache_val,
                                     cache_gen[n_exact:], prop_buf, ws.rbuf,
@@ -375,20 +534,7 @@ def screened_scan(
                                 disagreements[move] += 1
                         if acc and cfg.cache:
                             # The proposal's terms just computed are the new state's: keep them.
-                            ws.cursor[GEN] += 1
-                            gen = ws.cursor[GEN]
-                            if inside:
-                                for i in range(n_exact):
-                                    pts[i, CACHED] = exact_buf[i]
-                                    cache_gen[i] = gen
-                                for t in range(s - n_exact):
-                                    row = n_exact + perm_rest[t]
-                                    pts[row, CACHED] = prop_buf[t]
-                                    cache_gen[row] = gen
-                            else:
-                                for t in range(s):
-                                    pts[perm[t], CACHED] = prop_buf[t]
-                                    cache_gen[perm[t]] = gen
+                            commit_cache(pts, ws, s, n_exact, perm_rest, exact_buf, inside)
                     sizes[it, move] = s
                     since += s
                     if screen and passed and it < check_at:
@@ -401,7 +547,7 @@ def screened_scan(
                 if move == 0:
                     xprev[:] = xprev_s
         if stratified and not split and stages > 0 and drawn >= m:
-            n_exact, rest_bound, ball = _stratify(
+            n_exact, rest_bound, ball = build_strata(
                 pts, cache_gen, tb, sums, e0, e1, theta, bound, drawn / stages
             )
             perm_rest[: m - n_exact] = np.arange(m - n_exact)
@@ -411,8 +557,8 @@ def screened_scan(
             sched_rest = Schedule(ends_rest, logs_rest)
             expansion_evaluations += m
             split = True
-        if it + 1 == check_at and screen and cfg.guard > 0.0 and (
-            window_passes >= GUARD_MIN_PASSES and window_accepts < cfg.guard * window_passes
+        if it + 1 == check_at and screen and cfg.guard > 0.0 and stage2_guard(
+            window_passes, window_accepts, cfg.guard
         ):
             screen = False
             exact_stage2 = True

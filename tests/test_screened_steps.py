@@ -1,0 +1,139 @@
+"""The steps of :func:`smcmc.kernels.screened.screened_scan`, each on its own."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import smcmc
+from smcmc.kernels import screened as sc
+from smcmc.kernels.likelihood import log_term
+from smcmc.kernels.proxy import CACHED, expand, move_coefficients, pack_points, proxy_sum
+from smcmc.kernels.subsample import GEN, Decision, subsample_work
+
+
+@pytest.fixture(scope="module")
+def scan():
+    s = smcmc.simulate(smcmc.ScenarioConfig(n_steps=1), seed=5)
+    pts = np.asarray(s.scans[0])
+    return s.model, pts, s.truth[0]
+
+
+def _packed(model, pts, e):
+    theta = model.measurement.kernel_params
+    packed = pack_points(np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]))
+    sums = np.zeros(5)
+    expand(packed, e[0], e[1], theta, sums)
+    return theta, packed, sums
+
+
+def test_screen_step_passes_with_the_surrogate_probability():
+    # Pass iff P > M psi: with threshold = log u the pass rate is min(1, exp(P)).
+    for total in (-1.5, -0.3, 0.4):
+        rng = np.random.default_rng(1)
+        n, hits = 20000, 0
+        for _ in range(n):
+            thr = np.log(rng.random())
+            hits += sc.screen_step(True, total, thr, 50, rng).passed
+        assert hits / n == pytest.approx(min(1.0, np.exp(total)), abs=4 * 0.5 / np.sqrt(n))
+
+
+def test_screen_step_draws_a_fresh_uniform_only_when_it_passes():
+    rng, ref = np.random.default_rng(2), np.random.default_rng(2)
+    out = sc.screen_step(True, 1.0, 0.5, 10, rng)
+    assert out.passed and out.psi == np.log(ref.random()) / 10 and out.proxy_mean == 0.0
+    out = sc.screen_step(True, 0.0, 0.5, 10, rng)
+    assert not out.passed and out.psi == 0.0
+    assert rng.random() == ref.random()  # no uniform drawn by the rejected screen
+    off = sc.screen_step(False, 3.0, -2.0, 4, rng)
+    assert off == (True, -0.5, 0.75)
+
+
+def test_first_guard_on_synthetic_modes():
+    assert sc.first_guard(sc.BIMODAL_GAP - 0.1, 100.0) == sc.GUARD_BIMODAL
+    assert sc.first_guard(np.inf, sc.GUARD_MIN_TARGET - 1.0) == sc.GUARD_FEW_POINTS
+    assert sc.first_guard(np.inf, sc.GUARD_MIN_TARGET) == sc.GUARD_NONE
+
+
+def test_stage2_guard_on_synthetic_counts():
+    n = sc.GUARD_MIN_PASSES
+    assert not sc.stage2_guard(n - 1, 0, 0.5)  # too few decisions to judge
+    assert sc.stage2_guard(n, n // 2 - 1, 0.5)
+    assert not sc.stage2_guard(n, n // 2, 0.5)  # exactly the fraction: keep the screen
+    assert not sc.stage2_guard(100, 0, 0.0)
+
+
+def test_first_expansion_is_a_mode_of_the_posterior(scan):
+    model, pts, truth = scan
+    theta = model.measurement.kernel_params
+    packed = pack_points(np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]))
+    prev = truth + np.random.default_rng(0).normal(0, 0.3, (200, 4))
+    eye = np.eye(4)
+    sums = np.zeros(5)
+    first = sc.first_expansion(prev, eye, 0.1 * eye, packed, theta, 20, sums)
+    assert first.passes >= 1 and first.target > sc.GUARD_MIN_TARGET
+    assert np.hypot(first.e0 - truth[0], first.e1 - truth[1]) < 1.0
+
+
+def test_strata_step_keeps_every_row_and_its_cache(scan):
+    model, pts, truth = scan
+    theta, packed, sums = _packed(model, pts, truth[:2])
+    m = packed.shape[0]
+    cache_gen = np.arange(m, dtype=np.int64)
+    packed[:, CACHED] = np.arange(m)  # tag every row with its original index
+    before = packed.copy()
+    bound = model.measurement.third_derivative_bound
+    strata = sc.build_strata(packed, cache_gen, np.empty(m), sums, truth[0], truth[1], theta,
+                             bound, 0.2 * m)
+    assert 0 <= strata.n_exact <= m and strata.rest_bound <= bound and strata.ball > 0.0
+    order = packed[:, CACHED].astype(np.int64)
+    assert np.array_equal(np.sort(order), np.arange(m))  # a permutation: no row lost
+    assert np.array_equal(packed, before[order])  # rows moved whole
+    assert np.array_equal(cache_gen, order)  # cache entries moved with their rows
+
+
+def test_strata_step_without_curvature_keeps_the_global_bound(scan):
+    model, pts, truth = scan
+    theta, packed, _ = _packed(model, pts, truth[:2])
+    m = packed.shape[0]
+    flat = np.zeros(5)
+    out = sc.build_strata(packed, np.zeros(m, np.int64), np.empty(m), flat, 0.0, 0.0, theta,
+                          2.5, 10.0)
+    assert out == (0, 2.5, 0.0)
+
+
+def test_exact_stratum_sums_the_residuals_and_fills_the_cache(scan):
+    model, pts, truth = scan
+    theta, packed, sums = _packed(model, pts, truth[:2])
+    m, n = packed.shape[0], 40
+    x, xs = truth[:2] + 0.05, truth[:2] - 0.03
+    coef = np.zeros(5)
+    move_coefficients(2, x[0], x[1], xs[0], xs[1], truth[0], truth[1], coef)
+    q = Decision(x[0], x[1], xs[0], xs[1], 0.01, 0.0, proxy_sum(sums, coef) / m)
+    ws = subsample_work(m, True)
+    buf = np.empty(m)
+    part = sc.exact_stratum(packed, theta, coef, q, n, ws, True, buf)
+    lp = np.array([log_term(packed[i, 0] - xs[0], packed[i, 1] - xs[1], theta) for i in range(n)])
+    lc = np.array([log_term(packed[i, 0] - x[0], packed[i, 1] - x[1], theta) for i in range(n)])
+    resid = lp - lc - packed[:n, 2:7] @ coef
+    assert part.evaluations == 2 * n
+    assert part.shift == pytest.approx(resid.sum() + m * (q.proxy_mean - q.psi), abs=1e-9)
+    assert np.array_equal(buf[:n], lp) and np.array_equal(packed[:n, CACHED], lc)
+    assert np.all(ws.cache_gen[:n] == ws.cursor[GEN]) and np.all(ws.cache_gen[n:] == -1)
+    # A second call reuses the cached current-state terms.
+    again = sc.exact_stratum(packed, theta, coef, q, n, ws, True, buf)
+    assert again.evaluations == n and again.shift == part.shift
+
+
+def test_commit_cache_moves_the_generation_and_keeps_the_drawn_terms(scan):
+    model, pts, truth = scan
+    _, packed, _ = _packed(model, pts, truth[:2])
+    m = packed.shape[0]
+    ws = subsample_work(m, True)
+    ws.perm[:] = np.random.default_rng(0).permutation(m)
+    ws.prop_buf[:] = np.arange(m) + 0.5
+    sc.commit_cache(packed, ws, 7, 0, np.arange(m), np.empty(m), False)
+    assert ws.cursor[GEN] == 1
+    drawn = ws.perm[:7]
+    assert np.array_equal(packed[drawn, CACHED], ws.prop_buf[:7])
+    assert np.all(ws.cache_gen[drawn] == 1) and np.sum(ws.cache_gen == 1) == 7
