@@ -338,7 +338,7 @@ def _chains(problem, prev, kernel, zshift=0.0, n_chains=6, n_iter=3000, n_burn=5
             kept = standard_scan(
                 prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, meas.kernel_params,
                 rng,
-            )[0]
+            ).kept
         else:
             cfg = ScreenConfig(
                 order=2, delayed=True, subsample=kernel == "fast", delta=0.1, gamma=1.2, p=2.0,
@@ -348,7 +348,7 @@ def _chains(problem, prev, kernel, zshift=0.0, n_chains=6, n_iter=3000, n_burn=5
             kept = screened_scan(
                 prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, meas.kernel_params,
                 meas.third_derivative_bound, cfg, rng,
-            )[0]
+            ).kept
         means.append(kept[:, :2].mean(axis=0))
         sds.append(kept[:, :2].std(axis=0))
     return np.array(means), np.array(sds)

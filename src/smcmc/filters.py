@@ -367,9 +367,9 @@ def _chain(problem: Problem, base, n_keep: int, scan: Callable, tick) -> tuple:
     """The outer loop of Algorithm 1, shared by the MCMC runners.
 
     ``scan(k, prev, a, chol_q, q_prec, rng)`` runs scan ``k`` from the particles ``prev`` and
-    returns ``(kept, *counters)``; the kept samples become the next scan's particles. Returns
-    the particles, the estimates, the covariances and each counter stacked over the scans
-    (``(T, ...)`` arrays).
+    returns a kernel's result record (a NamedTuple with a ``kept`` field); the kept samples
+    become the next scan's particles. Returns the particles, the estimates, the covariances and
+    a dict of every other field stacked over the scans (``(T, ...)`` arrays), by field name.
     """
     t = problem.n_steps
     particles = np.empty((t, n_keep, STATE_DIM))
@@ -379,12 +379,13 @@ def _chain(problem: Problem, base, n_keep: int, scan: Callable, tick) -> tuple:
     prev = initial_particles(problem, base, n_keep)
     for k in range(t):
         a, chol_q, q_prec = problem.motion_matrices(k)
-        kept, *out = scan(k, prev, a, chol_q, q_prec, seeds.generator(base, seeds.SCAN, k))
-        particles[k] = prev = kept
-        est[k], covs[k] = _sample_moments(kept)
-        outs.append(out)
+        res = scan(k, prev, a, chol_q, q_prec, seeds.generator(base, seeds.SCAN, k))
+        particles[k] = prev = res.kept
+        est[k], covs[k] = _sample_moments(res.kept)
+        outs.append(res)
         tick(k + 1)
-    counters = tuple(np.stack([np.asarray(o[i]) for o in outs]) for i in range(len(outs[0])))
+    names = [f for f in outs[0]._fields if f != "kept"]
+    counters = {f: np.stack([np.asarray(getattr(o, f)) for o in outs]) for f in names}
     return particles, est, covs, counters
 
 
@@ -405,9 +406,8 @@ def _run_standard(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, 
             theta, rng,
         )
 
-    particles, est, covs, (accepted, evaluations) = _chain(
-        problem, base, n_iter - n_burn, scan, tick
-    )
+    particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)
+    accepted, evaluations = c["accepted"], c["evaluations"]
     return {
         "estimates": est,
         "covariances": covs,
@@ -436,7 +436,7 @@ def _run_bootstrap(problem: Problem, base, n_iter: int, n_burn: int, opts: dict,
     prev = initial_particles(problem, base, n)
     for k in range(t):
         a, chol_q, _ = problem.motion_matrices(k)
-        prev, est[k], covs[k], ess[k], ev = bootstrap_scan(
+        res = bootstrap_scan(
             prev,
             problem.zx[k],
             problem.zy[k],
@@ -445,8 +445,9 @@ def _run_bootstrap(problem: Problem, base, n_iter: int, n_burn: int, opts: dict,
             theta,
             seeds.generator(base, seeds.SCAN, k),
         )
+        prev, est[k], covs[k], ess[k] = res.resampled, res.mean, res.cov, res.ess
         particles[k] = prev
-        evaluations += ev
+        evaluations += res.evaluations
         tick(k + 1)
     return {
         "estimates": est,
@@ -605,11 +606,11 @@ def _run_screened(
             theta, bound, cfg, rng,
         )
 
-    particles, est, covs, counters = _chain(problem, base, n_iter - n_burn, scan, tick)
-    (
-        accepted, sizes, looks, passes, evaluations, expansion_evaluations, expansions, disagree,
-        guard_state, window_passes, window_accepts,
-    ) = counters
+    particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)
+    accepted, sizes, looks, passes = c["accepted"], c["sizes"], c["looks"], c["passes"]
+    evaluations, expansion_evaluations = c["evaluations"], c["expansion_evaluations"]
+    expansions, disagree, guard_state = c["expansions"], c["disagreements"], c["guard_state"]
+    window_passes, window_accepts = c["window_passes"], c["window_accepts"]
     passes = passes.sum(axis=0)
     decisions = float(n_iter * problem.n_steps)
     diagnostics: dict[str, Any] = {
@@ -671,8 +672,9 @@ def _run_paper(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tic
             BOUND_MODES[opts["bound"]], opts["cache"], opts["audit"], rng,
         )
 
-    particles, est, covs, counters = _chain(problem, base, n_iter - n_burn, scan, tick)
-    accepted, sizes, looks, evaluations, gradient_evaluations, disagree = counters
+    particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)
+    accepted, sizes, looks, evaluations = c["accepted"], c["sizes"], c["looks"], c["evaluations"]
+    gradient_evaluations, disagree = c["gradient_evaluations"], c["disagreements"]
     diagnostics = subsample_diagnostics(sizes, looks, problem.n_points, n_burn)
     diagnostics["gradient_evaluations"] = int(gradient_evaluations.sum())
     diagnostics["sample_sizes"] = sizes

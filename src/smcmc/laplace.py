@@ -72,9 +72,10 @@ def _run_laplace(
         dt = float(problem.dts[k])
         a = problem.model.motion.transition_matrix(dt)
         q = problem.model.motion.noise_covariance(dt)
-        mean, cov, passes[k], info = laplace_scan(
+        res = laplace_scan(
             mean, cov, a, q, problem.zx[k], problem.zy[k], theta, opts["newton"], LAPLACE_TOL
         )
+        mean, cov, passes[k], info = res.mean, res.cov, res.passes, res.info
         est[k], covs[k] = mean, cov
         updated[k] = info[INFO_UPDATED] > 0.0
         gaps[k], target[k] = info[INFO_GAP], info[INFO_TARGET]

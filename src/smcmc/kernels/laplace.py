@@ -47,6 +47,7 @@ to rounding and the update returns the prediction by itself.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -142,11 +143,36 @@ def condition_on_position(
     return mean, cov
 
 
+class LaplaceScan(NamedTuple):
+    """What :func:`laplace_scan` returns for one scan.
+
+    Attributes
+    ----------
+    mean : (4,) float64
+        Mean of the Gaussian posterior of ``x_k``.
+    cov : (4, 4) float64
+        Its covariance.
+    passes : int
+        Passes over the scan's points (each computes all ``M`` terms).
+    info : (3,) float64
+        ``[updated, gap, expected target points]`` (:data:`INFO_UPDATED`, :data:`INFO_GAP`,
+        :data:`INFO_TARGET`): 1.0 if the Laplace update was applied, 0.0 if the scan kept the
+        prediction (empty scan, or a curvature that is not positive definite); the mode
+        search's ``gap`` (log Laplace mass of the chosen mode minus that of the other local
+        maximum found, ``inf`` if none); ``sum_i w_i`` at the mode.
+    """
+
+    mean: np.ndarray
+    cov: np.ndarray
+    passes: int
+    info: np.ndarray
+
+
 @njit(cache=True)
 def laplace_scan(
     mean: np.ndarray, cov: np.ndarray, a: np.ndarray, q: np.ndarray, zx: np.ndarray,
     zy: np.ndarray, theta: np.ndarray, max_iter: int, tol: float,
-) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
+) -> LaplaceScan:
     """Predict ``N(mean, cov)`` through one interval and update it on one scan (module docstring).
 
     Parameters
@@ -161,20 +187,14 @@ def laplace_scan(
 
     Returns
     -------
-    mean, cov : (4,), (4, 4) the Gaussian posterior of ``x_k``.
-    passes : the passes over the scan's points (each computes all ``M`` terms).
-    info : (3,) ``[updated, gap, expected target points]``: 1.0 if the Laplace update was
-        applied, 0.0 if the scan kept the prediction (empty scan, or a curvature that is not
-        positive definite); the mode search's ``gap`` (log Laplace mass of the chosen mode
-        minus that of the other local maximum found, ``inf`` if none); ``sum_i w_i`` at the
-        mode.
+    LaplaceScan
     """
     pm, pc = _predict(mean, cov, a, q)
     info = np.zeros(INFO_WIDTH)
     info[INFO_GAP] = np.inf
     m = zx.shape[0]
     if m == 0:
-        return pm, pc, 0, info
+        return LaplaceScan(pm, pc, 0, info)
     pts = pack_points(zx, zy)
     pred = np.array([pm[0], pm[1], pc[0, 0], 0.5 * (pc[0, 1] + pc[1, 0]), pc[1, 1]])
     sums = np.zeros(5)
@@ -185,10 +205,10 @@ def laplace_scan(
     a00, a01, a11 = out[3], out[4], out[5]
     det = a00 * a11 - a01 * a01
     if not (a00 > 0.0 and det > 0.0):  # also catches NaN
-        return pm, pc, passes, info
+        return LaplaceScan(pm, pc, passes, info)
     e = np.array([out[0], out[1]])
     s = np.empty((2, 2))
     s[0, 0], s[0, 1], s[1, 0], s[1, 1] = a11 / det, -a01 / det, -a01 / det, a00 / det
     post_mean, post_cov = condition_on_position(pm, pc, e, s)
     info[INFO_UPDATED] = 1.0
-    return post_mean, post_cov, passes, info
+    return LaplaceScan(post_mean, post_cov, passes, info)

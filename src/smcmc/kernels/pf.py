@@ -2,11 +2,37 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
 from smcmc.kernels.likelihood import loglik_sum
 from smcmc.kernels.moves import affine_noise, predict
+
+
+class BootstrapScan(NamedTuple):
+    """What :func:`bootstrap_scan` returns for one scan.
+
+    Attributes
+    ----------
+    resampled : (N, 4) float64
+        Equally weighted particles of ``x_k``.
+    mean : (4,) float64
+        Weighted posterior mean before resampling.
+    cov : (4, 4) float64
+        Weighted posterior covariance before resampling.
+    ess : float
+        Effective sample size ``1 / sum w^2`` of the weights.
+    evaluations : int
+        ``N M_k`` terms.
+    """
+
+    resampled: np.ndarray
+    mean: np.ndarray
+    cov: np.ndarray
+    ess: float
+    evaluations: int
 
 
 @njit(cache=True)
@@ -23,10 +49,7 @@ def bootstrap_scan(
 
     Returns
     -------
-    resampled : (N, 4) equally weighted particles of ``x_k``.
-    mean, cov : weighted posterior mean (4,) and covariance (4, 4) before resampling.
-    ess : effective sample size ``1 / sum w^2`` of the weights.
-    evaluations : ``N M_k`` terms.
+    BootstrapScan
     """
     n = prev.shape[0]
     parts = np.empty((n, 4))
@@ -56,4 +79,4 @@ def bootstrap_scan(
             src += 1
             cum += w[src]
         resampled[j] = parts[src]
-    return resampled, mean, cov, ess, n * zx.shape[0]
+    return BootstrapScan(resampled, mean, cov, ess, n * zx.shape[0])

@@ -105,6 +105,49 @@ class ScreenConfig(NamedTuple):
     guard: float  # switch the screen off when its second stage accepts less often (0: never)
 
 
+class ScreenedScan(NamedTuple):
+    """What :func:`screened_scan` returns for one scan.
+
+    Attributes
+    ----------
+    kept : (N - N_burn, 4) float64
+        Kept samples.
+    accepted : (2,) int64
+        Accepted joint draws and refinements.
+    sizes, looks : (N, 2) int64
+        Points drawn and looks of every second stage (0 when screened out).
+    passes : (2,) int64
+        Proposals that passed the screen (all of them without ``delayed``).
+    evaluations : int
+        Terms ``l_i`` computed (cache hits excluded).
+    expansion_evaluations : int
+        Points visited by expansions (one ``exp`` each) and by strata splits (two).
+    expansions : int
+        Number of expansions.
+    disagreements : (2,) int64
+        Audited decisions that differ from the exact one on the full data.
+    guard_state : int
+        :data:`GUARD_NONE`, :data:`GUARD_BIMODAL`, :data:`GUARD_FEW_POINTS` or
+        :data:`GUARD_STAGE2` (module docstring).
+    window_passes, window_accepts : int
+        Screened-in proposals of burn-in's first half, and how many of them the second stage
+        accepted: what the guard's acceptance test saw.
+    """
+
+    kept: np.ndarray
+    accepted: np.ndarray
+    sizes: np.ndarray
+    looks: np.ndarray
+    passes: np.ndarray
+    evaluations: int
+    expansion_evaluations: int
+    expansions: int
+    disagreements: np.ndarray
+    guard_state: int
+    window_passes: int
+    window_accepts: int
+
+
 @njit(inline="always")
 def _far(x0: float, x1: float, e0: float, e1: float, sums: np.ndarray, rho: float) -> bool:
     """Is ``x`` more than ``rho`` surrogate sds from ``e``? Always when the surrogate's
@@ -367,19 +410,7 @@ def screened_scan(
 
     Returns
     -------
-    kept : (N - N_burn, 4) kept samples.
-    accepted : (2,) accepted joint draws and refinements.
-    sizes, looks : (N, 2) points drawn and looks of every second stage (0 when screened out).
-    passes : (2,) proposals that passed the screen (all of them without ``delayed``).
-    evaluations : terms ``l_i`` computed (cache hits excluded).
-    expansion_evaluations : points visited by expansions (one ``exp`` each) and by strata
-        splits (two).
-    expansions : number of expansions.
-    disagreements : (2,) audited decisions that differ from the exact one on the full data.
-    guard_state : :data:`GUARD_NONE`, :data:`GUARD_BIMODAL`, :data:`GUARD_FEW_POINTS` or
-        :data:`GUARD_STAGE2` (module docstring).
-    window_passes, window_accepts : screened-in proposals of burn-in's first half, and how many
-        of them the second stage accepted: what the guard's acceptance test saw.
+    ScreenedScan
     """
     m = zx.shape[0]
     kept = np.empty((n_iter - n_burn, 4))
@@ -582,7 +613,7 @@ def screened_scan(
                 split, drawn, stages = False, 0, 0
         else:
             kept[it - n_burn] = x
-    return (
+    return ScreenedScan(
         kept, accepted, sizes, looks, passes, evaluations, expansion_evaluations, expansions,
         disagreements, guard_state, window_passes, window_accepts,
     )

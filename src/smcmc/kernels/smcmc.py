@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -17,6 +19,55 @@ from smcmc.kernels.subsample import (
     range_bound,
     subsample_work,
 )
+
+
+class StandardScan(NamedTuple):
+    """What :func:`standard_scan` returns for one scan.
+
+    Attributes
+    ----------
+    kept : (N - N_burn, 4) float64
+        The kept samples of ``x_k``.
+    accepted : (2,) int64
+        Accepted joint draws and refinements.
+    evaluations : int
+        Terms ``l_i`` evaluated.
+    """
+
+    kept: np.ndarray
+    accepted: np.ndarray
+    evaluations: int
+
+
+class SubsampledScan(NamedTuple):
+    """What :func:`subsampled_scan` returns for one scan.
+
+    Attributes
+    ----------
+    kept : (N - N_burn, 4) float64
+        Kept samples.
+    accepted : (2,) int64
+        Accepted joint draws and refinements.
+    sizes : (N, 2) int64
+        ``S`` of every joint draw and refinement.
+    looks : (N, 2) int64
+        Batches looked at per decision.
+    evaluations : int
+        Terms ``l_i`` computed (cache hits excluded).
+    gradient_evaluations : int
+        Per-point gradients computed for the proxies (``M`` per update).
+    disagreements : (2,) int64
+        Decisions that differ from exact MH on the full data (``audit`` only; the audit's own
+        full-data terms are not counted in ``evaluations``).
+    """
+
+    kept: np.ndarray
+    accepted: np.ndarray
+    sizes: np.ndarray
+    looks: np.ndarray
+    evaluations: int
+    gradient_evaluations: int
+    disagreements: np.ndarray
 
 
 @njit(cache=True)
@@ -47,9 +98,7 @@ def standard_scan(
 
     Returns
     -------
-    kept : (N - N_burn, 4) the kept samples of ``x_k``.
-    accepted : (2,) accepted joint draws and refinements.
-    evaluations : number of terms ``l_i`` evaluated.
+    StandardScan
 
     Notes
     -----
@@ -88,7 +137,7 @@ def standard_scan(
             accepted[1] += 1
         if it >= n_burn:
             kept[it - n_burn] = x
-    return kept, accepted, evaluations
+    return StandardScan(kept, accepted, evaluations)
 
 
 @njit(cache=True)
@@ -107,14 +156,7 @@ def subsampled_scan(
 
     Returns
     -------
-    kept : (N - N_burn, 4) kept samples.
-    accepted : (2,) accepted joint draws and refinements.
-    sizes : (N, 2) ``S`` of every joint draw and refinement.
-    looks : (N, 2) batches looked at per decision.
-    evaluations : terms ``l_i`` computed (cache hits excluded).
-    gradient_evaluations : per-point gradients computed for the proxies (``M`` per update).
-    disagreements : (2,) decisions that differ from exact MH on the full data (``audit`` only;
-        the audit's own full-data terms are not counted in ``evaluations``).
+    SubsampledScan
     """
     m = zx.shape[0]
     kept = np.empty((n_iter - n_burn, 4))
@@ -183,4 +225,6 @@ def subsampled_scan(
                     xprev[:] = xprev_s
         if it >= n_burn:
             kept[it - n_burn] = x
-    return kept, accepted, sizes, looks, evaluations, gradient_evaluations, disagreements
+    return SubsampledScan(
+        kept, accepted, sizes, looks, evaluations, gradient_evaluations, disagreements
+    )
