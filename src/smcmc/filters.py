@@ -25,7 +25,7 @@ from smcmc.kernels.screened import (
     ScreenConfig,
     screened_scan,
 )
-from smcmc.kernels.smcmc import standard_scan, subsampled_scan
+from smcmc.kernels.smcmc import PaperConfig, standard_scan, subsampled_scan
 from smcmc.kernels.subsample import BOUND_MODES
 from smcmc.metrics import position_rmse, subsample_fraction
 from smcmc.models import STATE_DIM, TrackingModel
@@ -665,11 +665,16 @@ def _run_paper(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tic
     span = hi - lo  # infinite without clutter: the data-free bound then never stops early
     chol_prop = np.linalg.cholesky(opts["proposal_cov"])
 
+    cfg = PaperConfig(
+        hess_bound=meas.hessian_bound, span=span, delta=opts["delta"], gamma=opts["gamma"],
+        p=opts["p"], bound_mode=BOUND_MODES[opts["bound"]], cache=opts["cache"],
+        audit=opts["audit"],
+    )
+
     def scan(k, prev, a, chol_q, q_prec, rng):
         return subsampled_scan(
             prev, problem.zx[k], problem.zy[k], a, chol_q, q_prec, chol_prop, n_iter, n_burn,
-            theta, meas.hessian_bound, span, opts["delta"], opts["gamma"], opts["p"],
-            BOUND_MODES[opts["bound"]], opts["cache"], opts["audit"], rng,
+            theta, cfg, rng,
         )
 
     particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)

@@ -21,6 +21,36 @@ from smcmc.kernels.subsample import (
 )
 
 
+class PaperConfig(NamedTuple):
+    """Settings of :func:`subsampled_scan` (validated by :mod:`smcmc.filters`).
+
+    Attributes
+    ----------
+    hess_bound : float
+        ``Y``, the sup of the per-point Hessian's spectral norm (Taylor range bound).
+    span : float
+        Width of the data-free interval of every term (``inf`` without clutter).
+    delta, gamma, p : float
+        The stopping rule's constants (:class:`~smcmc.kernels.subsample.Stopping`).
+    bound_mode : int
+        :data:`~smcmc.kernels.subsample.BOUND_TAYLOR`, ``BOUND_DATA_FREE`` or
+        ``BOUND_TIGHTER`` (:func:`~smcmc.kernels.subsample.range_bound`).
+    cache : bool
+        Reuse the current state's terms.
+    audit : bool
+        Count the decisions that differ from exact MH on the full data.
+    """
+
+    hess_bound: float
+    span: float
+    delta: float
+    gamma: float
+    p: float
+    bound_mode: int
+    cache: bool
+    audit: bool
+
+
 class StandardScan(NamedTuple):
     """What :func:`standard_scan` returns for one scan.
 
@@ -144,8 +174,7 @@ def standard_scan(
 def subsampled_scan(
     prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, a: np.ndarray, chol_q: np.ndarray,
     q_prec: np.ndarray, chol_prop: np.ndarray, n_iter: int, n_burn: int, theta: np.ndarray,
-    hess_bound: float, span: float, delta: float, gamma: float, p: float, bound_mode: int,
-    use_cache: bool, audit: bool, rng,
+    cfg: PaperConfig, rng,
 ):
     """Run the ``N = n_iter`` iterations of one scan with adaptive subsampling (Algorithm 2).
 
@@ -154,10 +183,18 @@ def subsampled_scan(
     (paper, Section "Implementation Considerations"): to the predicted mean ``A mean(prev)`` at
     the start of the scan, and to the chain's state once burn-in is over.
 
+    Parameters
+    ----------
+    prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, theta, rng :
+        as :func:`standard_scan`.
+    cfg : :class:`PaperConfig`.
+
     Returns
     -------
     SubsampledScan
     """
+    hess_bound, span, bound_mode = cfg.hess_bound, cfg.span, cfg.bound_mode
+    delta, gamma, p, use_cache, audit = cfg.delta, cfg.gamma, cfg.p, cfg.cache, cfg.audit
     m = zx.shape[0]
     kept = np.empty((n_iter - n_burn, 4))
     accepted = np.zeros(2, dtype=np.int64)
