@@ -137,3 +137,13 @@ def test_commit_cache_moves_the_generation_and_keeps_the_drawn_terms(scan):
     drawn = ws.perm[:7]
     assert np.array_equal(packed[drawn, CACHED], ws.prop_buf[:7])
     assert np.all(ws.cache_gen[drawn] == 1) and np.sum(ws.cache_gen == 1) == 7
+
+
+def test_reexpansion_distance_in_surrogate_sds():
+    # -sum H = diag(4, 1): sds 0.5 along x and 1 along y.
+    sums = np.array([0.0, 0.0, -4.0, 0.0, -1.0])
+    assert not sc.far_from_expansion(0.9, 0.0, 0.0, 0.0, sums, 2.0)  # 1.8 sds
+    assert sc.far_from_expansion(1.1, 0.0, 0.0, 0.0, sums, 2.0)  # 2.2 sds
+    assert not sc.far_from_expansion(0.0, 1.9, 0.0, 0.0, sums, 2.0)
+    flat = np.array([0.0, 0.0, 1.0, 0.0, -1.0])  # not negative definite: no scale
+    assert sc.far_from_expansion(0.0, 0.0, 0.0, 0.0, flat, 2.0)

@@ -149,9 +149,13 @@ class ScreenedScan(NamedTuple):
 
 
 @njit(inline="always")
-def _far(x0: float, x1: float, e0: float, e1: float, sums: np.ndarray, rho: float) -> bool:
+def far_from_expansion(
+    x0: float, x1: float, e0: float, e1: float, sums: np.ndarray, rho: float
+) -> bool:
     """Is ``x`` more than ``rho`` surrogate sds from ``e``? Always when the surrogate's
-    curvature ``-sum H_i`` is not positive definite, since it then has no scale."""
+    curvature ``-sum H_i`` is not positive definite, since it then has no scale (re-expansion
+    step: during burn-in the scan moves ``e`` to ``x`` when this holds and the second stages
+    have drawn ``kappa M`` points since the last expansion)."""
     a, b, c = -sums[2], -sums[3], -sums[4]
     if a <= 0.0 or a * c - b * b <= 0.0:
         return True
@@ -603,7 +607,7 @@ def screened_scan(
             if (
                 cfg.kappa > 0.0 and m > 0 and (screen or not exact_stage2)
                 and since >= cfg.kappa * m
-                and _far(x[0], x[1], e0, e1, sums, cfg.rho)
+                and far_from_expansion(x[0], x[1], e0, e1, sums, cfg.rho)
             ):
                 e0, e1 = x[0], x[1]
                 expand(pts, e0, e1, theta, sums)
