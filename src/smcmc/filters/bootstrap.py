@@ -33,7 +33,7 @@ def _run_bootstrap(problem: Problem, base, n_iter: int, n_burn: int, opts: dict,
     prev = initial_particles(problem, base, n)
     for k in range(t):
         a, chol_q, _ = problem.motion_matrices(k)
-        prev, est[k], covs[k], ess[k], ev = bootstrap_scan(
+        res = bootstrap_scan(
             prev,
             problem.zx[k],
             problem.zy[k],
@@ -42,8 +42,9 @@ def _run_bootstrap(problem: Problem, base, n_iter: int, n_burn: int, opts: dict,
             theta,
             seeds.generator(base, seeds.SCAN, k),
         )
+        prev, est[k], covs[k], ess[k] = res.resampled, res.mean, res.cov, res.ess
         particles[k] = prev
-        evaluations += ev
+        evaluations += res.evaluations
         tick(k + 1)
     return {
         "estimates": est,

@@ -35,9 +35,9 @@ def _chain(problem: Problem, base, n_keep: int, scan: Callable, tick) -> tuple:
     """The outer loop of Algorithm 1, shared by the MCMC runners.
 
     ``scan(k, prev, a, chol_q, q_prec, rng)`` runs scan ``k`` from the particles ``prev`` and
-    returns ``(kept, *counters)``; the kept samples become the next scan's particles. Returns
-    the particles, the estimates, the covariances and each counter stacked over the scans
-    (``(T, ...)`` arrays).
+    returns a kernel's result record (a NamedTuple with a ``kept`` field); the kept samples
+    become the next scan's particles. Returns the particles, the estimates, the covariances and
+    a dict of every other field stacked over the scans (``(T, ...)`` arrays), by field name.
     """
     t = problem.n_steps
     particles = np.empty((t, n_keep, STATE_DIM))
@@ -47,12 +47,13 @@ def _chain(problem: Problem, base, n_keep: int, scan: Callable, tick) -> tuple:
     prev = initial_particles(problem, base, n_keep)
     for k in range(t):
         a, chol_q, q_prec = problem.motion_matrices(k)
-        kept, *out = scan(k, prev, a, chol_q, q_prec, seeds.generator(base, seeds.SCAN, k))
-        particles[k] = prev = kept
-        est[k], covs[k] = _sample_moments(kept)
-        outs.append(out)
+        res = scan(k, prev, a, chol_q, q_prec, seeds.generator(base, seeds.SCAN, k))
+        particles[k] = prev = res.kept
+        est[k], covs[k] = _sample_moments(res.kept)
+        outs.append(res)
         tick(k + 1)
-    counters = tuple(np.stack([np.asarray(o[i]) for o in outs]) for i in range(len(outs[0])))
+    names = [f for f in outs[0]._fields if f != "kept"]
+    counters = {f: np.stack([np.asarray(getattr(o, f)) for o in outs]) for f in names}
     return particles, est, covs, counters
 
 

@@ -67,11 +67,11 @@ def _run_screened(
             theta, bound, cfg, rng,
         )
 
-    particles, est, covs, counters = _chain(problem, base, n_iter - n_burn, scan, tick)
-    (
-        accepted, sizes, looks, passes, evaluations, expansion_evaluations, expansions, disagree,
-        guard_state, window_passes, window_accepts,
-    ) = counters
+    particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)
+    accepted, sizes, looks, passes = c["accepted"], c["sizes"], c["looks"], c["passes"]
+    evaluations, expansion_evaluations = c["evaluations"], c["expansion_evaluations"]
+    expansions, disagree, guard_state = c["expansions"], c["disagreements"], c["guard_state"]
+    window_passes, window_accepts = c["window_passes"], c["window_accepts"]
     passes = passes.sum(axis=0)
     decisions = float(n_iter * problem.n_steps)
     diagnostics: dict[str, Any] = {

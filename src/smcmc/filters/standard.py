@@ -24,9 +24,8 @@ def _run_standard(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, 
             theta, rng,
         )
 
-    particles, est, covs, (accepted, evaluations) = _chain(
-        problem, base, n_iter - n_burn, scan, tick
-    )
+    particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)
+    accepted, evaluations = c["accepted"], c["evaluations"]
     return {
         "estimates": est,
         "covariances": covs,

@@ -21,7 +21,7 @@ from smcmc.filters.common import (
 from smcmc.filters.registry import register
 from smcmc.filters.screened import GUARD, KAPPA, NEWTON, ORDER, RHO, SETTLE, _run_screened
 from smcmc.kernels.screened import ScreenConfig
-from smcmc.kernels.smcmc import subsampled_scan
+from smcmc.kernels.smcmc import PaperConfig, subsampled_scan
 from smcmc.kernels.subsample import BOUND_MODES
 from smcmc.metrics import subsample_fraction
 from smcmc.options import Option
@@ -120,16 +120,21 @@ def _run_paper(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tic
     lo, hi = meas.term_bounds
     span = hi - lo  # infinite without clutter: the data-free bound then never stops early
     chol_prop = np.linalg.cholesky(opts["proposal_cov"])
+    cfg = PaperConfig(
+        hess_bound=meas.hessian_bound, span=span, delta=opts["delta"], gamma=opts["gamma"],
+        p=opts["p"], bound_mode=BOUND_MODES[opts["bound"]], cache=opts["cache"],
+        audit=opts["audit"],
+    )
 
     def scan(k, prev, a, chol_q, q_prec, rng):
         return subsampled_scan(
             prev, problem.zx[k], problem.zy[k], a, chol_q, q_prec, chol_prop, n_iter, n_burn,
-            theta, meas.hessian_bound, span, opts["delta"], opts["gamma"], opts["p"],
-            BOUND_MODES[opts["bound"]], opts["cache"], opts["audit"], rng,
+            theta, cfg, rng,
         )
 
-    particles, est, covs, counters = _chain(problem, base, n_iter - n_burn, scan, tick)
-    accepted, sizes, looks, evaluations, gradient_evaluations, disagree = counters
+    particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)
+    accepted, sizes, looks, evaluations = c["accepted"], c["sizes"], c["looks"], c["evaluations"]
+    gradient_evaluations, disagree = c["gradient_evaluations"], c["disagreements"]
     diagnostics = subsample_diagnostics(sizes, looks, problem.n_points, n_burn)
     diagnostics["gradient_evaluations"] = int(gradient_evaluations.sum())
     diagnostics["sample_sizes"] = sizes

@@ -2,18 +2,102 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
 from smcmc.kernels.likelihood import loglik_sum
 from smcmc.kernels.moves import affine_noise, joint_draw, predict, propose, refine_threshold
 from smcmc.kernels.subsample import (
-    UNIFORM_BLOCK,
+    GEN,
+    Decision,
+    Stopping,
     decide,
     exact_gap,
     expansion_gradients,
     range_bound,
+    subsample_work,
 )
+
+
+class PaperConfig(NamedTuple):
+    """Settings of :func:`subsampled_scan` (validated by :mod:`smcmc.filters`).
+
+    Attributes
+    ----------
+    hess_bound : float
+        ``Y``, the sup of the per-point Hessian's spectral norm (Taylor range bound).
+    span : float
+        Width of the data-free interval of every term (``inf`` without clutter).
+    delta, gamma, p : float
+        The stopping rule's constants (:class:`~smcmc.kernels.subsample.Stopping`).
+    bound_mode : int
+        :data:`~smcmc.kernels.subsample.BOUND_TAYLOR`, ``BOUND_DATA_FREE`` or
+        ``BOUND_TIGHTER`` (:func:`~smcmc.kernels.subsample.range_bound`).
+    cache : bool
+        Reuse the current state's terms.
+    audit : bool
+        Count the decisions that differ from exact MH on the full data.
+    """
+
+    hess_bound: float
+    span: float
+    delta: float
+    gamma: float
+    p: float
+    bound_mode: int
+    cache: bool
+    audit: bool
+
+
+class StandardScan(NamedTuple):
+    """What :func:`standard_scan` returns for one scan.
+
+    Attributes
+    ----------
+    kept : (N - N_burn, 4) float64
+        The kept samples of ``x_k``.
+    accepted : (2,) int64
+        Accepted joint draws and refinements.
+    evaluations : int
+        Terms ``l_i`` evaluated.
+    """
+
+    kept: np.ndarray
+    accepted: np.ndarray
+    evaluations: int
+
+
+class SubsampledScan(NamedTuple):
+    """What :func:`subsampled_scan` returns for one scan.
+
+    Attributes
+    ----------
+    kept : (N - N_burn, 4) float64
+        Kept samples.
+    accepted : (2,) int64
+        Accepted joint draws and refinements.
+    sizes : (N, 2) int64
+        ``S`` of every joint draw and refinement.
+    looks : (N, 2) int64
+        Batches looked at per decision.
+    evaluations : int
+        Terms ``l_i`` computed (cache hits excluded).
+    gradient_evaluations : int
+        Per-point gradients computed for the proxies (``M`` per update).
+    disagreements : (2,) int64
+        Decisions that differ from exact MH on the full data (``audit`` only; the audit's own
+        full-data terms are not counted in ``evaluations``).
+    """
+
+    kept: np.ndarray
+    accepted: np.ndarray
+    sizes: np.ndarray
+    looks: np.ndarray
+    evaluations: int
+    gradient_evaluations: int
+    disagreements: np.ndarray
 
 
 @njit(cache=True)
@@ -44,9 +128,7 @@ def standard_scan(
 
     Returns
     -------
-    kept : (N - N_burn, 4) the kept samples of ``x_k``.
-    accepted : (2,) accepted joint draws and refinements.
-    evaluations : number of terms ``l_i`` evaluated.
+    StandardScan
 
     Notes
     -----
@@ -85,15 +167,14 @@ def standard_scan(
             accepted[1] += 1
         if it >= n_burn:
             kept[it - n_burn] = x
-    return kept, accepted, evaluations
+    return StandardScan(kept, accepted, evaluations)
 
 
 @njit(cache=True)
 def subsampled_scan(
     prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, a: np.ndarray, chol_q: np.ndarray,
     q_prec: np.ndarray, chol_prop: np.ndarray, n_iter: int, n_burn: int, theta: np.ndarray,
-    hess_bound: float, span: float, delta: float, gamma: float, p: float, bound_mode: int,
-    use_cache: bool, audit: bool, rng,
+    cfg: PaperConfig, rng,
 ):
     """Run the ``N = n_iter`` iterations of one scan with adaptive subsampling (Algorithm 2).
 
@@ -102,17 +183,18 @@ def subsampled_scan(
     (paper, Section "Implementation Considerations"): to the predicted mean ``A mean(prev)`` at
     the start of the scan, and to the chain's state once burn-in is over.
 
+    Parameters
+    ----------
+    prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, theta, rng :
+        as :func:`standard_scan`.
+    cfg : :class:`PaperConfig`.
+
     Returns
     -------
-    kept : (N - N_burn, 4) kept samples.
-    accepted : (2,) accepted joint draws and refinements.
-    sizes : (N, 2) ``S`` of every joint draw and refinement.
-    looks : (N, 2) batches looked at per decision.
-    evaluations : terms ``l_i`` computed (cache hits excluded).
-    gradient_evaluations : per-point gradients computed for the proxies (``M`` per update).
-    disagreements : (2,) decisions that differ from exact MH on the full data (``audit`` only;
-        the audit's own full-data terms are not counted in ``evaluations``).
+    SubsampledScan
     """
+    hess_bound, span, bound_mode = cfg.hess_bound, cfg.span, cfg.bound_mode
+    delta, gamma, p, use_cache, audit = cfg.delta, cfg.gamma, cfg.p, cfg.cache, cfg.audit
     m = zx.shape[0]
     kept = np.empty((n_iter - n_burn, 4))
     accepted = np.zeros(2, dtype=np.int64)
@@ -121,14 +203,9 @@ def subsampled_scan(
     disagreements = np.zeros(2, dtype=np.int64)
     evaluations = 0
     gradient_evaluations = 0
-    perm = np.arange(m)
-    ubuf = np.empty(UNIFORM_BLOCK)
-    upos = np.full(1, UNIFORM_BLOCK)
-    cache_val = np.empty(m)
-    cache_gen = np.full(m, -1, dtype=np.int64)
-    gen = 0
-    prop_buf = np.empty(m)
-    rbuf = np.empty(m)
+    ws = subsample_work(m, False)
+    perm, cache_val, cache_gen, prop_buf = ws.perm, ws.cache_val, ws.cache_gen, ws.prop_buf
+    rule = Stopping(delta, gamma, p)
     gx = np.empty(m)
     gy = np.empty(m)
     gstat = np.zeros(4)
@@ -163,11 +240,9 @@ def subsampled_scan(
                     gstat[2], gstat[3],
                 )
                 proxy_mean = (gstat[0] * (xs[0] - x[0]) + gstat[1] * (xs[1] - x[1])) / m
-                acc, s, w, ev = decide(
-                    zx, zy, x[0], x[1], xs[0], xs[1], psi, r_bound, proxy_mean, gx, gy, theta,
-                    delta, gamma, p, perm, ubuf, upos, rng, use_cache, cache_val, cache_gen,
-                    gen, prop_buf, rbuf,
-                )
+                q = Decision(x[0], x[1], xs[0], xs[1], psi, r_bound, proxy_mean)
+                verdict = decide(zx, zy, gx, gy, theta, q, rule, ws, use_cache, rng)
+                acc, s, w, ev = verdict.accept, verdict.size, verdict.looks, verdict.evaluations
                 sizes[it, move] = s
                 looks[it, move] = w
                 evaluations += ev
@@ -175,7 +250,8 @@ def subsampled_scan(
                     disagreements[move] += 1
                 if acc and use_cache:
                     # The proposal's terms just computed are the new state's: keep them.
-                    gen += 1
+                    ws.cursor[GEN] += 1
+                    gen = ws.cursor[GEN]
                     for t in range(s):
                         cache_val[perm[t]] = prop_buf[t]
                         cache_gen[perm[t]] = gen
@@ -186,4 +262,6 @@ def subsampled_scan(
                     xprev[:] = xprev_s
         if it >= n_burn:
             kept[it - n_burn] = x
-    return kept, accepted, sizes, looks, evaluations, gradient_evaluations, disagreements
+    return SubsampledScan(
+        kept, accepted, sizes, looks, evaluations, gradient_evaluations, disagreements
+    )
