@@ -408,13 +408,7 @@ def study_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Study:
             raise fail(f"{where}.label", f"duplicate setting label {label!r}")
         params = {k: val for k, val in raw.items() if k != "label"}
         overrides = _parameters(params, f"{where} ({label!r})", accepted, fail)
-        for m in methods:
-            clash = sorted(set(m.options) & set(overrides))
-            if clash:
-                raise fail(
-                    f"{where}.{clash[0]}",
-                    f"also set in the options of method {m.label!r}; set it in one place",
-                )
+        _reject_clash(where, overrides, methods, fail)
         settings.append(Setting(label, _freeze(overrides)))
     setting_labels = [s.label for s in settings]
     for i, m in enumerate(methods):
@@ -541,13 +535,7 @@ def _quick_table(
             )
         out["settings"] = list(dict.fromkeys(keep))
     params = _parameters(params, "quick", accepted, fail)
-    for m in methods:
-        clash = sorted(set(m.options) & set(params))
-        if clash:
-            raise fail(
-                f"quick.{clash[0]}",
-                f"also set in the options of method {m.label!r}; set it in one place",
-            )
+    _reject_clash("quick", params, methods, fail)
     return {**out, **params}
 
 
@@ -556,6 +544,17 @@ def _accepted_options(methods: tuple[MethodSpec, ...]) -> frozenset[str]:
     for m in methods:
         keys |= METHOD_OPTIONS.get(m.method, frozenset())
     return frozenset(keys)
+
+
+def _reject_clash(where: str, params: dict, methods, fail) -> None:
+    """A parameter set both here and in a method entry's options is ambiguous: refuse it."""
+    for m in methods:
+        clash = sorted(set(m.options) & set(params))
+        if clash:
+            raise fail(
+                f"{where}.{clash[0]}",
+                f"also set in the options of method {m.label!r}; set it in one place",
+            )
 
 
 def _parameters(raw: Mapping[str, Any], where: str, accepted: frozenset[str], fail) -> dict:
