@@ -656,3 +656,21 @@ def test_paper_studies_keep_the_hashes_of_their_stored_results():
         if not path.is_file():
             pytest.skip(f"no stored results of {name}")
         assert load_study(name).hash == json.loads(path.read_text())["hash"]
+
+
+@pytest.mark.parametrize(
+    ("extra", "where"),
+    [
+        ('\n[[settings]]\nlabel = "b"\ndelta = 0.2\n', "settings[2].delta"),
+        ('\n[quick]\ndelta = 0.2\n', "quick.delta"),
+    ],
+)
+def test_a_parameter_set_in_two_places_is_refused(tmp_path, extra, where):
+    text = TINY.replace(
+        'methods = ["standard", "subsampled"]',
+        'methods = ["standard", { method = "subsampled", options = { delta = 0.3 } }]',
+    ).replace("delta = 0.1\n", "")
+    path = tmp_path / "two.toml"
+    path.write_text(text + extra)
+    with pytest.raises(ValueError, match=re.escape(where) + ".*one place"):
+        load_study(path)
