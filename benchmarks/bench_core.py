@@ -39,7 +39,7 @@ import numpy as np
 
 import smcmc
 from smcmc.benchmark import machine as bench_machine
-from smcmc.kernels.likelihood import loglik_sum
+from smcmc.kernels.likelihood import loglik_sum  # the uniform model's own loop
 
 SCENARIO_SEED = 1
 TRACK_SEED = 2
@@ -132,14 +132,14 @@ def loglik_ns_per_term(repeats: int, calls: int = 2000) -> tuple[float, int]:
     scenario = _scenario()
     z = scenario.scans[0]
     zx, zy = np.ascontiguousarray(z[:, 0]), np.ascontiguousarray(z[:, 1])
-    theta = scenario.model.measurement.kernel_params
+    rec = scenario.model.measurement.kernel_record
     px, py = float(scenario.truth[0, 0]), float(scenario.truth[0, 1])
-    loglik_sum(zx, zy, px, py, theta)  # compile / load
+    loglik_sum(rec, zx, zy, px, py)  # compile / load
     per = []
     for _ in range(repeats):
         start = time.perf_counter()
         for i in range(calls):
-            loglik_sum(zx, zy, px + 1e-6 * i, py, theta)
+            loglik_sum(rec, zx, zy, px + 1e-6 * i, py)
         per.append((time.perf_counter() - start) / (calls * zx.size))
     return statistics.median(per) * 1e9, int(zx.size)
 

@@ -7,6 +7,8 @@ import pytest
 
 import smcmc
 from smcmc.kernels import proxy as kp
+from smcmc.kernels.likelihood import PACKED_WIDTH
+from smcmc.kernels.measurement import pack_points
 from smcmc.kernels.subsample import look_delta, look_schedule
 from smcmc.models import PoissonClutterLikelihood, TrackingModel
 
@@ -78,11 +80,11 @@ def test_point_bounds_cover_the_third_derivatives_within_the_ball():
     model = _tracking(meas)
     g = np.linspace(-9.0, 9.0, 91)
     z = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
-    pts = kp.pack_points(z[:, 0].copy(), z[:, 1].copy())
+    pts = pack_points(meas.kernel_record, z[:, 0].copy(), z[:, 1].copy())
     e, radius = np.array([0.1, -0.05]), 0.4
     tb = np.empty(len(z))
     lam_max = float(np.linalg.eigvalsh(meas.precision)[-1])
-    kp.point_bounds(pts, e[0], e[1], meas.kernel_params, lam_max, radius, tb)
+    kp.point_bounds(meas.kernel_record, pts, e[0], e[1], lam_max, radius, tb)
     rng = np.random.default_rng(2)
     u = _directions(60)
     for _ in range(25):
@@ -105,9 +107,9 @@ def scene():
 
 
 def _expanded(z, meas, e):
-    pts = kp.pack_points(z[:, 0].copy(), z[:, 1].copy())
+    pts = pack_points(meas.kernel_record, z[:, 0].copy(), z[:, 1].copy())
     sums = np.zeros(5)
-    kp.expand(pts, e[0], e[1], meas.kernel_params, sums)
+    kp.expand(meas.kernel_record, pts, e[0], e[1], sums)
     return pts, sums
 
 
@@ -169,7 +171,7 @@ def test_strata_bound_the_residuals_of_the_sampled_stratum(scene):
     tb = np.empty(len(z))
     lam_max = float(np.linalg.eigvalsh(meas.precision)[-1])
     ball = 0.2
-    kp.point_bounds(pts, e[0], e[1], meas.kernel_params, lam_max, ball, tb)
+    kp.point_bounds(meas.kernel_record, pts, e[0], e[1], lam_max, ball, tb)
     n_exact, rest_bound = kp.split_exact(pts, cache_gen, tb, meas.third_derivative_bound, 300.0)
     assert 0 < n_exact < 100 and rest_bound < meas.third_derivative_bound / 4
     zz = pts[:, :2]
@@ -186,7 +188,7 @@ def test_strata_bound_the_residuals_of_the_sampled_stratum(scene):
 def test_split_exact_moves_whole_rows_and_reports_the_rest_bound():
     rng = np.random.default_rng(6)
     m = 1000
-    pts = rng.normal(size=(m, kp.PACKED_WIDTH))
+    pts = rng.normal(size=(m, PACKED_WIDTH))
     pts[:, 0] = np.arange(m)  # row identity
     before = pts.copy()
     cache_gen = np.arange(m) * 10
@@ -336,7 +338,7 @@ def _chains(problem, prev, kernel, zshift=0.0, n_chains=6, n_iter=3000, n_burn=5
         rng = np.random.default_rng(100 + c)
         if kernel == "standard":
             kept = standard_scan(
-                prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, meas.kernel_params,
+                prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, meas.kernel_record,
                 rng,
             ).kept
         else:
@@ -346,7 +348,7 @@ def _chains(problem, prev, kernel, zshift=0.0, n_chains=6, n_iter=3000, n_burn=5
                 cache=True, audit=False, guard=0.5,
             )
             kept = screened_scan(
-                prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, meas.kernel_params,
+                prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, meas.kernel_record,
                 meas.third_derivative_bound, cfg, rng,
             ).kept
         means.append(kept[:, :2].mean(axis=0))

@@ -150,7 +150,7 @@ def _flat_case():
 def test_a_curvature_that_is_not_positive_definite_keeps_the_prediction():
     lik, mean, cov, zx, zy = _flat_case()
     eye, zero = np.eye(4), np.zeros((4, 4))
-    theta = lik.kernel_params
+    theta = lik.kernel_record
     m, c, passes, info = laplace_scan(mean, cov, eye, zero, zx, zy, theta, 0, LAPLACE_TOL)
     assert passes == 1 and info[INFO_UPDATED] == 0.0
     np.testing.assert_array_equal(m, mean)
@@ -175,7 +175,7 @@ def test_the_velocity_follows_by_conditioning():
     cov = root @ root.T + 0.5 * np.eye(4)  # correlated position and velocity
     z = rng.multivariate_normal(mean[:2] + 1.0, np.eye(2), size=20)
     m, c, _, info = laplace_scan(mean, cov, a, q, z[:, 0].copy(), z[:, 1].copy(),
-                                 lik.kernel_params, 20, LAPLACE_TOL)
+                                 lik.kernel_record, 20, LAPLACE_TOL)
     pm, pc = a @ mean, a @ cov @ a.T + q
     s = pc[:2, :2] + np.eye(2) / 20
     gain = np.linalg.solve(s, pc[:2, :]).T

@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 
 from smcmc import ConstantVelocity, PoissonClutterLikelihood, TrackingModel
+from smcmc.kernels.measurement import pack_points
 from smcmc.kernels.mode import find_mode, predictive_moments
-from smcmc.kernels.proxy import GX, HYY, pack_points
+from smcmc.kernels.proxy import GX, HYY
 
 #: Rates of the synthetic scans: 50 target points, 500 clutter points over a 40 x 40 square
 #: (``a / c = 50 / (2 pi sqrt|Sigma|) / 0.3125``: a target point well above the clutter floor).
@@ -53,10 +54,11 @@ def _pred(mean, cov) -> np.ndarray:
 
 def _run(z: np.ndarray, model: TrackingModel, pred: np.ndarray, max_iter: int = 20):
     """``find_mode`` on ``z``: returns ``out``, the passes, the rewritten rows and the sums."""
-    pts = pack_points(np.ascontiguousarray(z[:, 0]), np.ascontiguousarray(z[:, 1]))
+    rec = model.measurement.kernel_record
+    pts = pack_points(rec, np.ascontiguousarray(z[:, 0]), np.ascontiguousarray(z[:, 1]))
     sums = np.zeros(5)
     out = np.empty(8)
-    passes = find_mode(pts, model.measurement.kernel_params, pred, max_iter, TOL, sums, out)
+    passes = find_mode(rec, pts, pred, max_iter, TOL, sums, out)
     return out, passes, pts, sums
 
 
@@ -98,7 +100,7 @@ def test_mode_is_the_dense_grid_argmax(cov_name, rng):
     assert np.all(np.abs(out[:2] - fine) <= 0.004), (out[:2], fine)
     assert f_mode >= max(f_coarse, f_fine) - 1e-9
     # ``out[2]`` is f less the constant M log c.
-    log_c = model.measurement.kernel_params[5]
+    log_c = model.measurement.kernel_record.log_c
     assert out[2] + z.shape[0] * log_c == pytest.approx(f_mode, abs=1e-8)
 
 

@@ -123,14 +123,14 @@ def test_far_points_are_exact(model):
 
 
 @njit
-def _plain_terms(zx, zy, px, py, theta):
+def _plain_terms(zx, zy, px, py, rec):
     """The term formula with no shortcut, compiled alike (same libm ``exp`` and ``log``)."""
     out = np.empty(zx.shape[0])
-    a = np.exp(theta[3])
+    a = np.exp(rec.log_a)
     for i in range(zx.shape[0]):
         dx, dy = zx[i] - px, zy[i] - py
-        q = theta[0] * dx * dx + 2.0 * theta[1] * dx * dy + theta[2] * dy * dy
-        out[i] = np.log(a * np.exp(-0.5 * q) + theta[4])
+        q = rec.p00 * dx * dx + 2.0 * rec.p01 * dx * dy + rec.p11 * dy * dy
+        out[i] = np.log(a * np.exp(-0.5 * q) + rec.c)
     return out
 
 
@@ -142,22 +142,23 @@ def _plain_terms(zx, zy, px, py, theta):
 def test_far_point_shortcut_changes_no_bit(meas):
     """Beyond the cut the full formula rounds to log c: the shortcut returns that very value."""
     from smcmc.kernels import likelihood as lk
+    from smcmc.kernels import terms
 
-    theta = meas.kernel_params
-    assert theta[5] == lk.log_of(theta[4])  # log c exactly as the kernels compute it
-    cut = theta[3] - theta[5] + lk.FAR_EXPONENT
+    theta = meas.kernel_record
+    assert theta.log_c == lk.log_of(theta.c)  # log c exactly as the kernels compute it
+    cut = theta.log_a - theta.log_c + lk.FAR_EXPONENT
     # Whitened radii straddling the cut densely, then far out.
     r = np.concatenate([np.sqrt(2 * cut) + np.linspace(-3, 3, 20001), [50.0, 1e3, 1e5]])
     ang = np.linspace(0, 2 * np.pi, r.size)
     z = _offsets(meas, r, ang)
     zx, zy = np.ascontiguousarray(z[:, 0]), np.ascontiguousarray(z[:, 1])
     want = _plain_terms(zx, zy, 0.0, 0.0, theta)
-    np.testing.assert_array_equal(lk.log_terms(zx, zy, 0.0, 0.0, theta), want)
+    np.testing.assert_array_equal(terms.log_terms(theta, zx, zy, 0.0, 0.0), want)
     # The loop adds in order, like a left fold of the plain terms: the same bits.
     acc = 0.0
     for t in want:
         acc += t
-    assert lk.loglik_sum(zx, zy, 0.0, 0.0, theta) == acc
+    assert lk.loglik_sum(theta, zx, zy, 0.0, 0.0) == acc
 
 
 def test_weight_shortcut_changes_no_bit():
@@ -165,13 +166,13 @@ def test_weight_shortcut_changes_no_bit():
     from smcmc.kernels import likelihood as lk
 
     meas = PoissonClutterLikelihood()
-    theta = meas.kernel_params
-    edge = np.sqrt(2 * (lk.EXP_OVERFLOW - theta[5] + theta[3]))  # whitened radius of the cut
+    theta = meas.kernel_record
+    edge = np.sqrt(2 * (lk.EXP_OVERFLOW - theta.log_c + theta.log_a))  # whitened radius of the cut
     r = edge + np.linspace(-0.05, 0.05, 4001)
     z = _offsets(meas, r, np.linspace(0, 2 * np.pi, r.size))
     q = np.einsum("ni,ij,nj->n", z, meas.precision, z)
     with np.errstate(over="ignore"):
-        w = 1.0 / (1.0 + np.exp(theta[5] - theta[3] + 0.5 * q))  # overflows to inf, w = 0
+        w = 1.0 / (1.0 + np.exp(theta.log_c - theta.log_a + 0.5 * q))  # overflows to inf, w = 0
     assert np.any(w == 0.0) and np.any(w > 0.0)  # the grid straddles the cut
     want = w[:, None] * (z @ meas.precision)
     np.testing.assert_array_equal(TrackingModel(measurement=meas).gradients(z, [0, 0]) == 0.0,
@@ -304,15 +305,15 @@ def test_term_bounds_contain_every_term(model):
     assert model.log_terms(pos[None, :], pos)[0] == pytest.approx(hi, rel=1e-14, abs=1e-14)
 
 
-def test_kernel_params_layout():
+def test_kernel_record_fields():
     meas = PoissonClutterLikelihood(meas_cov=[[2.0, 0.6], [0.6, 0.5]])
-    theta = meas.kernel_params
+    rec = meas.kernel_record
     prec = np.linalg.inv(meas.meas_cov)
-    np.testing.assert_allclose(theta[:3], [prec[0, 0], prec[0, 1], prec[1, 1]], rtol=1e-14)
-    assert theta[4] == 2000.0 / 4.0e4
-    assert theta[5] == math.log(2000.0 / 4.0e4)
-    assert not theta.flags.writeable
-    assert PoissonClutterLikelihood(lambda_clutter=0.0).kernel_params[5] == -math.inf
+    np.testing.assert_allclose(rec[:3], [prec[0, 0], prec[0, 1], prec[1, 1]], rtol=1e-14)
+    assert rec.c == 2000.0 / 4.0e4
+    assert rec.log_c == math.log(2000.0 / 4.0e4)
+    assert meas.scan_record(np.zeros(3), np.zeros(3)) is rec  # uniform: one record for all
+    assert PoissonClutterLikelihood(lambda_clutter=0.0).kernel_record.log_c == -math.inf
 
 
 # ---------------------------------------------------------------------------------------------

@@ -255,10 +255,10 @@ def test_scan_log_likelihood_matches_the_model(rates, chunk, rng):
     model = cfg.model
     points = rng.uniform(-30.0, 30.0, size=(23, 2))
     positions = rng.uniform(-30.0, 30.0, size=(11, 2))
-    got = scan_log_likelihood(positions, points, model.measurement.kernel_params, chunk=chunk)
+    got = scan_log_likelihood(positions, points, model.measurement.kernel_record, chunk=chunk)
     want = [model.log_likelihood(points, p) for p in positions]
     np.testing.assert_allclose(got, want, rtol=1e-12)
-    empty = scan_log_likelihood(positions, np.empty((0, 2)), model.measurement.kernel_params)
+    empty = scan_log_likelihood(positions, np.empty((0, 2)), model.measurement.kernel_record)
     np.testing.assert_array_equal(empty, np.zeros(11))
 
 

@@ -7,9 +7,10 @@ import pytest
 
 import smcmc
 from smcmc.kernels import screened as sc
-from smcmc.kernels.likelihood import log_term
-from smcmc.kernels.proxy import CACHED, expand, move_coefficients, pack_points, proxy_sum
+from smcmc.kernels.measurement import pack_points
+from smcmc.kernels.proxy import CACHED, expand, move_coefficients, proxy_sum
 from smcmc.kernels.subsample import GEN, Decision, subsample_work
+from smcmc.models import TrackingModel
 
 
 @pytest.fixture(scope="module")
@@ -20,10 +21,10 @@ def scan():
 
 
 def _packed(model, pts, e):
-    theta = model.measurement.kernel_params
-    packed = pack_points(np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]))
+    theta = model.measurement.kernel_record
+    packed = pack_points(theta, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]))
     sums = np.zeros(5)
-    expand(packed, e[0], e[1], theta, sums)
+    expand(theta, packed, e[0], e[1], sums)
     return theta, packed, sums
 
 
@@ -65,8 +66,8 @@ def test_stage2_guard_on_synthetic_counts():
 
 def test_first_expansion_is_a_mode_of_the_posterior(scan):
     model, pts, truth = scan
-    theta = model.measurement.kernel_params
-    packed = pack_points(np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]))
+    theta = model.measurement.kernel_record
+    packed = pack_points(theta, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]))
     prev = truth + np.random.default_rng(0).normal(0, 0.3, (200, 4))
     eye = np.eye(4)
     sums = np.zeros(5)
@@ -112,16 +113,16 @@ def test_exact_stratum_sums_the_residuals_and_fills_the_cache(scan):
     q = Decision(x[0], x[1], xs[0], xs[1], 0.01, 0.0, proxy_sum(sums, coef) / m)
     ws = subsample_work(m, True)
     buf = np.empty(m)
-    part = sc.exact_stratum(packed, theta, coef, q, n, ws, True, buf)
-    lp = np.array([log_term(packed[i, 0] - xs[0], packed[i, 1] - xs[1], theta) for i in range(n)])
-    lc = np.array([log_term(packed[i, 0] - x[0], packed[i, 1] - x[1], theta) for i in range(n)])
+    part = sc.exact_stratum(theta, packed, coef, q, n, ws, True, buf)
+    terms = TrackingModel(measurement=model.measurement).log_terms
+    lp, lc = terms(packed[:n, :2], xs), terms(packed[:n, :2], x)
     resid = lp - lc - packed[:n, 2:7] @ coef
     assert part.evaluations == 2 * n
     assert part.shift == pytest.approx(resid.sum() + m * (q.proxy_mean - q.psi), abs=1e-9)
     assert np.array_equal(buf[:n], lp) and np.array_equal(packed[:n, CACHED], lc)
     assert np.all(ws.cache_gen[:n] == ws.cursor[GEN]) and np.all(ws.cache_gen[n:] == -1)
     # A second call reuses the cached current-state terms.
-    again = sc.exact_stratum(packed, theta, coef, q, n, ws, True, buf)
+    again = sc.exact_stratum(theta, packed, coef, q, n, ws, True, buf)
     assert again.evaluations == n and again.shift == part.shift
 
 

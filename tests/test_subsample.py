@@ -65,9 +65,9 @@ def _decide(model, pts, x, xs, psi, e, bound=ks.BOUND_TAYLOR, seed=0):
     """Run one decision with the proxies expanded at ``e``; returns (accept, S, looks)."""
     zx, zy = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
     m = zx.size
-    theta = model.measurement.kernel_params
+    theta = model.measurement.kernel_record
     gx, gy, gstat = np.empty(m), np.empty(m), np.empty(4)
-    ks.expansion_gradients(zx, zy, e[0], e[1], theta, gx, gy, gstat)
+    ks.expansion_gradients(theta, zx, zy, e[0], e[1], gx, gy, gstat)
     lo, hi = model.measurement.term_bounds
     r = ks.range_bound(
         bound,
@@ -86,7 +86,7 @@ def _decide(model, pts, x, xs, psi, e, bound=ks.BOUND_TAYLOR, seed=0):
     q = ks.Decision(x[0], x[1], xs[0], xs[1], psi, r, proxy_mean)
     ws = ks.subsample_work(m, False, 64)
     acc, s, w, _ = ks.decide(
-        zx, zy, gx, gy, theta, q, ks.Stopping(0.1, 1.2, 2.0), ws, True,
+        theta, zx, zy, gx, gy, q, ks.Stopping(0.1, 1.2, 2.0), ws, True,
         np.random.default_rng(seed),
     )
     return bool(acc), int(s), int(w)

@@ -35,7 +35,7 @@ from numba import njit
 from smcmc import _validation as v
 from smcmc import filters, limits, seeds
 from smcmc.io import atomic_write
-from smcmc.kernels.likelihood import loglik_sum
+from smcmc.kernels.measurement import loglik_sum
 from smcmc.result import to_jsonable
 from smcmc.scenario import ScenarioConfig, simulate
 from smcmc.tracking import track
@@ -148,24 +148,24 @@ def compiled_floor_ns(repeats: int = 400) -> float:
     sc = simulate(ScenarioConfig(n_steps=1), seed=0)
     z = sc.scans[0]
     zx, zy = np.ascontiguousarray(z[:, 0]), np.ascontiguousarray(z[:, 1])
-    theta = sc.model.measurement.kernel_params
+    rec = sc.model.measurement.scan_record(zx, zy)
     x0, y0 = sc.truth[0, 0], sc.truth[0, 1]
-    _repeat_sums(zx, zy, x0, y0, theta, 1)
+    _repeat_sums(rec, zx, zy, x0, y0, 1)
     best = np.inf
     for _ in range(5):
         start = time.perf_counter()
-        _repeat_sums(zx, zy, x0, y0, theta, repeats)
+        _repeat_sums(rec, zx, zy, x0, y0, repeats)
         best = min(best, (time.perf_counter() - start) / (repeats * len(zx)))
     return best * 1e9
 
 
 @njit(cache=True)
-def _repeat_sums(zx, zy, x0, y0, theta, repeats):
+def _repeat_sums(rec, zx, zy, x0, y0, repeats):
     """``repeats`` full sums in one compiled loop (no dispatch cost), at positions spread over
     about one measurement sd around ``(x0, y0)`` like the samplers' proposals."""
     acc = 0.0
     for r in range(repeats):
-        acc += loglik_sum(zx, zy, x0 + 0.7 * np.sin(r), y0 + 0.7 * np.cos(0.7 * r), theta)
+        acc += loglik_sum(rec, zx, zy, x0 + 0.7 * np.sin(r), y0 + 0.7 * np.cos(0.7 * r))
     return acc
 
 

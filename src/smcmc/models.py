@@ -9,12 +9,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Protocol
 
 import numpy as np
 from scipy import optimize
 
 from smcmc import _validation as v
 from smcmc.kernels import likelihood as lk
+from smcmc.kernels import terms
 
 #: The state is ``[x, y, vx, vy]``; only the position is observed (``H = [I_2 0]``).
 STATE_DIM = 4
@@ -190,14 +192,25 @@ class PoissonClutterLikelihood:
         )
 
     @cached_property
-    def kernel_params(self) -> np.ndarray:
-        """The constants as the kernels' ``theta`` vector (``likelihood.THETA_FIELDS``)."""
+    def kernel_record(self) -> lk.UniformClutter:
+        """The constants as the kernels' record
+        (:class:`~smcmc.kernels.likelihood.UniformClutter`)."""
         c = self.clutter_density
         p = self.precision
         log_c = lk.log_of(c) if c > 0 else -math.inf
-        theta = np.array([p[0, 0], p[0, 1], p[1, 1], self.log_peak, c, log_c])
-        theta.setflags(write=False)
-        return theta
+        return lk.UniformClutter(
+            float(p[0, 0]), float(p[0, 1]), float(p[1, 1]), self.log_peak, c, float(log_c)
+        )
+
+    def scan_record(self, zx: np.ndarray, zy: np.ndarray) -> lk.UniformClutter:
+        """The record the kernels use for a scan with points ``(zx, zy)``: with uniform clutter
+        the same for every scan, :attr:`kernel_record`."""
+        return self.kernel_record
+
+    @property
+    def _log_kappa(self) -> float:
+        rec = self.kernel_record
+        return rec.log_c - rec.log_a  # log(c / a)
 
     @property
     def term_bounds(self) -> tuple[float, float]:
@@ -223,7 +236,7 @@ class PoissonClutterLikelihood:
         not on the data (paper, Section "Implementation Considerations").
         """
         lam_max = float(np.linalg.eigvalsh(self.precision)[-1])
-        return _finite_bound("Y", lam_max * _sup_over_radius(self, _hessian_profile))
+        return _finite_bound("Y", lam_max * sup_over_radius(self._log_kappa, hessian_profile))
 
     @cached_property
     def third_derivative_bound(self) -> float:
@@ -256,7 +269,7 @@ class PoissonClutterLikelihood:
         if self.clutter_density == 0.0:
             return 0.0
         lam_max = float(np.linalg.eigvalsh(self.precision)[-1])
-        return _finite_bound("T", lam_max**1.5 * _sup_over_radius(self, _third_profile))
+        return _finite_bound("T", lam_max**1.5 * sup_over_radius(self._log_kappa, third_profile))
 
 
 #: ``log`` of the largest float64: ``a = exp(log a)`` must stay below it.
@@ -322,11 +335,11 @@ def _finite_bound(symbol: str, value: float) -> float:
     return value
 
 
-def _hessian_profile(t: np.ndarray | float, w: np.ndarray | float) -> np.ndarray | float:
+def hessian_profile(t: np.ndarray | float, w: np.ndarray | float) -> np.ndarray | float:
     return np.maximum(w, np.abs(w * ((1.0 - w) * t - 1.0)))
 
 
-def _third_profile(t: np.ndarray | float, w: np.ndarray | float) -> np.ndarray | float:
+def third_profile(t: np.ndarray | float, w: np.ndarray | float) -> np.ndarray | float:
     """``sup_{|tau| <= r} |w(1-w) tau (3 - (1-2w) tau^2)|`` at ``r^2 = t``."""
     r = np.sqrt(t)
     k = 1.0 - 2.0 * w
@@ -336,10 +349,9 @@ def _third_profile(t: np.ndarray | float, w: np.ndarray | float) -> np.ndarray |
     return w * (1.0 - w) * np.maximum(at_edge, inside)
 
 
-def _sup_over_radius(model: PoissonClutterLikelihood, profile) -> float:
-    """``sup_{t >= 0} profile(t, w(t))`` for a profile that vanishes as ``w`` does."""
-    theta = model.kernel_params
-    log_kappa = theta[5] - theta[3]  # log(c / a)
+def sup_over_radius(log_kappa: float, profile) -> float:
+    """``sup_{t >= 0} profile(t, w(t))`` for a profile that vanishes as ``w`` does, with
+    ``w(t) = 1 / (1 + kappa e^{t/2})`` and ``log_kappa = log(c / a)``."""
 
     def weight(t):
         return 1.0 / (1.0 + np.exp(np.minimum(log_kappa + 0.5 * t, 700.0)))
@@ -360,6 +372,39 @@ def _sup_over_radius(model: PoissonClutterLikelihood, profile) -> float:
     return best * (1.0 + 1e-9)
 
 
+class MeasurementModel(Protocol):
+    """What the filters ask of a measurement model's Python object; the kernels reach its
+    formulas through the record that :meth:`scan_record` returns
+    (:mod:`smcmc.kernels.measurement`). Register a new class with
+    :func:`register_measurement_model`."""
+
+    lambda_target: float
+    meas_cov: np.ndarray
+
+    def scan_record(self, zx: np.ndarray, zy: np.ndarray) -> tuple: ...
+
+    @property
+    def term_bounds(self) -> tuple[float, float]: ...
+
+    @property
+    def hessian_bound(self) -> float: ...
+
+    @property
+    def third_derivative_bound(self) -> float: ...
+
+
+#: The measurement models :class:`TrackingModel` accepts.
+MEASUREMENT_MODELS: tuple[type, ...] = (PoissonClutterLikelihood,)
+
+
+def register_measurement_model(cls: type) -> type:
+    """Let :class:`TrackingModel` accept measurement models of class ``cls`` (a decorator)."""
+    global MEASUREMENT_MODELS
+    if cls not in MEASUREMENT_MODELS:
+        MEASUREMENT_MODELS = (*MEASUREMENT_MODELS, cls)
+    return cls
+
+
 @dataclass(frozen=True)
 class TrackingModel:
     """The whole state-space model: motion and measurement likelihood together.
@@ -367,47 +412,45 @@ class TrackingModel:
     Parameters
     ----------
     motion : ConstantVelocity
-    measurement : PoissonClutterLikelihood
+    measurement : MeasurementModel
+        A registered measurement model: :class:`PoissonClutterLikelihood` (uniform clutter)
+        or :class:`smcmc.clutter_map.MappedClutterLikelihood` (a clutter map).
     """
 
     motion: ConstantVelocity = field(default_factory=ConstantVelocity)
-    measurement: PoissonClutterLikelihood = field(default_factory=PoissonClutterLikelihood)
+    measurement: MeasurementModel = field(default_factory=PoissonClutterLikelihood)
 
     def __post_init__(self) -> None:
         if not isinstance(self.motion, ConstantVelocity):
             raise ValueError(f"motion must be a ConstantVelocity, got {type(self.motion).__name__}")
-        if not isinstance(self.measurement, PoissonClutterLikelihood):
+        if not isinstance(self.measurement, MEASUREMENT_MODELS):
+            names = ", ".join(cls.__name__ for cls in MEASUREMENT_MODELS)
             raise ValueError(
-                "measurement must be a PoissonClutterLikelihood, got "
+                f"measurement must be one of the registered measurement models ({names}), got "
                 f"{type(self.measurement).__name__}"
             )
 
     def _kernel_args(self, points: np.ndarray, state: np.ndarray) -> tuple:
         z = v.points_array("points", points)
         pos = v.finite_array("state", np.asarray(state, dtype=float)[:2], (2,))
-        return (
-            np.ascontiguousarray(z[:, 0]),
-            np.ascontiguousarray(z[:, 1]),
-            float(pos[0]),
-            float(pos[1]),
-            self.measurement.kernel_params,
-        )
+        zx, zy = np.ascontiguousarray(z[:, 0]), np.ascontiguousarray(z[:, 1])
+        return self.measurement.scan_record(zx, zy), zx, zy, float(pos[0]), float(pos[1])
 
     def log_terms(self, points: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Every ``l_i`` of ``points`` ``(M, 2)`` at ``state`` (4,) or position (2,)."""
-        return lk.log_terms(*self._kernel_args(points, state))
+        return terms.log_terms(*self._kernel_args(points, state))
 
     def log_likelihood(self, points: np.ndarray, state: np.ndarray) -> float:
         """``log p(z_k | x_k)`` up to the constant of eq. (genlik): ``sum_i l_i``."""
-        return float(lk.loglik_sum(*self._kernel_args(points, state)))
+        return float(terms.log_likelihood(*self._kernel_args(points, state)))
 
     def gradients(self, points: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Per-point gradients in the position, ``(M, 2)`` (paper eq. (gradient))."""
-        return lk.gradients(*self._kernel_args(points, state))
+        return terms.gradients(*self._kernel_args(points, state))
 
     def hessians(self, points: np.ndarray, state: np.ndarray) -> np.ndarray:
         """Per-point Hessians in the position, ``(M, 2, 2)`` (paper eq. (Hessian))."""
-        return lk.hessians(*self._kernel_args(points, state))
+        return terms.hessians(*self._kernel_args(points, state))
 
     def third_derivatives(self, points: np.ndarray, state: np.ndarray) -> np.ndarray:
         r"""Per-point third-derivative tensors in the position, ``(M, 2, 2, 2)``.
@@ -417,4 +460,4 @@ class TrackingModel:
         :math:`\partial^3 \ell_i / \partial x_a \partial x_b \partial x_c = \phi''' g_a g_b g_c
         + \phi'' (P_{ab} g_c + P_{ac} g_b + P_{bc} g_a)`.
         """
-        return lk.third_derivatives(*self._kernel_args(points, state))
+        return terms.third_derivatives(*self._kernel_args(points, state))

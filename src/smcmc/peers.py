@@ -86,7 +86,7 @@ class PeerResult:
 
 
 def scan_log_likelihood(
-    positions: np.ndarray, points: np.ndarray, theta: np.ndarray, chunk: int = CHUNK_ELEMENTS
+    positions: np.ndarray, points: np.ndarray, rec: tuple, chunk: int = CHUNK_ELEMENTS
 ) -> np.ndarray:
     r"""``sum_i log(a exp(-q_i / 2) + c)`` for every row of ``positions``, in numpy.
 
@@ -96,8 +96,9 @@ def scan_log_likelihood(
         Particle positions ``Hx``.
     points : ndarray (M, 2)
         The scan; ``M`` may be 0.
-    theta : ndarray (6,)
-        ``PoissonClutterLikelihood.kernel_params``: ``[p00, p01, p11, log a, c, log c]``.
+    rec : the scan's measurement-model record (:mod:`smcmc.kernels.measurement`): its fields
+        ``p00, p01, p11, log_a`` and ``c``, the clutter intensity, one number or one per point
+        (a clutter map's), are read here; the formulas are numpy's.
     chunk : int
         At most this many (particle, point) pairs are held at once.
 
@@ -111,7 +112,9 @@ def scan_log_likelihood(
     out = np.zeros(n)
     if m == 0:
         return out
-    p00, p01, p11, log_a, c = (float(x) for x in theta[:5])
+    p00, p01, p11, log_a = float(rec.p00), float(rec.p01), float(rec.p11), float(rec.log_a)
+    c = np.asarray(rec.c, dtype=np.float64)
+    clutter = bool(np.all(c > 0.0))
     a = np.exp(log_a)
     zx, zy = points[:, 0], points[:, 1]
     rows = max(1, chunk // m)
@@ -129,7 +132,7 @@ def scan_log_likelihood(
         q = dx
         q += dy
         q += cross
-        if c > 0.0:
+        if clutter:
             # A far point underflows exp to 0 and gives log c, its exact value in doubles.
             q *= -0.5
             np.exp(q, out=q)
@@ -172,12 +175,12 @@ def _library() -> _Library:
         Only ``logpdf`` is defined, which is all a bootstrap filter asks of ``PY``.
         """
 
-        def __init__(self, positions: np.ndarray, theta: np.ndarray) -> None:
+        def __init__(self, positions: np.ndarray, rec: tuple) -> None:
             self.positions = positions
-            self.theta = theta
+            self.rec = rec
 
         def logpdf(self, x: np.ndarray) -> np.ndarray:
-            return scan_log_likelihood(self.positions, x, self.theta)
+            return scan_log_likelihood(self.positions, x, self.rec)
 
     class TrackingSSM(ssms.StateSpaceModel):
         """Near-constant velocity with the Poisson target + clutter likelihood.
@@ -185,7 +188,7 @@ def _library() -> _Library:
         Parameters (keyword arguments, as ``particles`` models take them): ``x1_mean`` and
         ``x1_cov``, the law of the state at the first scan; ``transitions`` and
         ``noise_covs``, ``(T, 4, 4)`` ``A`` and ``Q`` of the interval before each scan (entry
-        0 is already folded into ``x1_*``); ``theta``, the likelihood constants.
+        0 is already folded into ``x1_*``); ``records``, the measurement-model record of each scan.
         """
 
         def PX0(self):
@@ -195,7 +198,7 @@ def _library() -> _Library:
             return dists.MvNormal(loc=xp @ self.transitions[t].T, cov=self.noise_covs[t])
 
         def PY(self, t, xp, x):
-            return ScanLikelihood(x[:, :2], self.theta)
+            return ScanLikelihood(x[:, :2], self.records[t])
 
     return _Library(SMC, ssms.Bootstrap, col.Moments, ScanLikelihood, TrackingSSM)
 
@@ -223,7 +226,7 @@ def tracking_ssm(problem: Problem):
         x1_cov=0.5 * (x1_cov + x1_cov.T),
         transitions=transitions,
         noise_covs=noise_covs,
-        theta=np.asarray(problem.model.measurement.kernel_params),
+        records=problem.records,
     )
 
 

@@ -24,7 +24,6 @@ N_PARTICLES = Option(
 def _run_bootstrap(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
     t = problem.n_steps
     n = opts["n_particles"]
-    theta = problem.model.measurement.kernel_params
     particles = np.empty((t, n, STATE_DIM))
     est = np.empty((t, STATE_DIM))
     covs = np.empty((t, STATE_DIM, STATE_DIM))
@@ -39,7 +38,7 @@ def _run_bootstrap(problem: Problem, base, n_iter: int, n_burn: int, opts: dict,
             problem.zy[k],
             a,
             chol_q,
-            theta,
+            problem.records[k],
             seeds.generator(base, seeds.SCAN, k),
         )
         prev, est[k], covs[k], ess[k] = res.resampled, res.mean, res.cov, res.ess

@@ -65,7 +65,6 @@ def _run_laplace(
     ``passes x M_k`` (every term of every pass is computed).
     """
     t = problem.n_steps
-    theta = problem.model.measurement.kernel_params
     est = np.empty((t, STATE_DIM))
     covs = np.empty((t, STATE_DIM, STATE_DIM))
     passes = np.zeros(t, dtype=np.int64)
@@ -79,7 +78,8 @@ def _run_laplace(
         a = problem.model.motion.transition_matrix(dt)
         q = problem.model.motion.noise_covariance(dt)
         res = laplace_scan(
-            mean, cov, a, q, problem.zx[k], problem.zy[k], theta, opts["newton"], LAPLACE_TOL
+            mean, cov, a, q, problem.zx[k], problem.zy[k], problem.records[k], opts["newton"],
+            LAPLACE_TOL,
         )
         mean, cov, passes[k], info = res.mean, res.cov, res.passes, res.info
         est[k], covs[k] = mean, cov

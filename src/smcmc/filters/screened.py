@@ -57,14 +57,13 @@ def _run_screened(
     problem: Problem, base, n_iter: int, n_burn: int, opts: dict, cfg: ScreenConfig, tick
 ) -> dict:
     meas = problem.model.measurement
-    theta = meas.kernel_params
     bound = meas.third_derivative_bound if cfg.order == 2 else meas.hessian_bound
     chol_prop = np.linalg.cholesky(opts["proposal_cov"])
 
     def scan(k, prev, a, chol_q, q_prec, rng):
         return screened_scan(
             prev, problem.zx[k], problem.zy[k], a, chol_q, q_prec, chol_prop, n_iter, n_burn,
-            theta, bound, cfg, rng,
+            problem.records[k], bound, cfg, rng,
         )
 
     particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)

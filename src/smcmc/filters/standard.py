@@ -15,13 +15,12 @@ from smcmc.problem import Problem
     summary="sequential MCMC on the full data (Algorithm 1), current terms cached",
 )
 def _run_standard(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
-    theta = problem.model.measurement.kernel_params
     chol_prop = np.linalg.cholesky(opts["proposal_cov"])
 
     def scan(k, prev, a, chol_q, q_prec, rng):
         return standard_scan(
             prev, problem.zx[k], problem.zy[k], a, chol_q, q_prec, chol_prop, n_iter, n_burn,
-            theta, rng,
+            problem.records[k], rng,
         )
 
     particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)

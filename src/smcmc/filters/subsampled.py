@@ -116,7 +116,6 @@ def _run_subsampled(problem: Problem, base, n_iter: int, n_burn: int, opts: dict
 
 def _run_paper(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
     meas = problem.model.measurement
-    theta = meas.kernel_params
     lo, hi = meas.term_bounds
     span = hi - lo  # infinite without clutter: the data-free bound then never stops early
     chol_prop = np.linalg.cholesky(opts["proposal_cov"])
@@ -129,7 +128,7 @@ def _run_paper(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tic
     def scan(k, prev, a, chol_q, q_prec, rng):
         return subsampled_scan(
             prev, problem.zx[k], problem.zy[k], a, chol_q, q_prec, chol_prop, n_iter, n_burn,
-            theta, cfg, rng,
+            problem.records[k], cfg, rng,
         )
 
     particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)

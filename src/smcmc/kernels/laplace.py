@@ -52,8 +52,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from smcmc.kernels.measurement import pack_points
 from smcmc.kernels.mode import find_mode
-from smcmc.kernels.proxy import pack_points
 
 #: Stop the ascent when the Newton decrement ``grad f^T A^{-1} grad f`` (twice the expected gain
 #: in ``f``) is below this: the mode is then within ``1e-5`` posterior sds, far below any
@@ -171,7 +171,7 @@ class LaplaceScan(NamedTuple):
 @njit(cache=True)
 def laplace_scan(
     mean: np.ndarray, cov: np.ndarray, a: np.ndarray, q: np.ndarray, zx: np.ndarray,
-    zy: np.ndarray, theta: np.ndarray, max_iter: int, tol: float,
+    zy: np.ndarray, rec, max_iter: int, tol: float,
 ) -> LaplaceScan:
     """Predict ``N(mean, cov)`` through one interval and update it on one scan (module docstring).
 
@@ -180,7 +180,7 @@ def laplace_scan(
     mean, cov : (4,), (4, 4) the previous scan's posterior ``N(m, P)``.
     a, q : (4, 4) transition matrix ``A`` and process noise covariance ``Q`` of the interval.
     zx, zy : (M,) the scan's points; ``M = 0`` predicts only.
-    theta : likelihood constants (:data:`smcmc.kernels.likelihood.THETA_FIELDS`).
+    rec : the scan's measurement-model record (:mod:`smcmc.kernels.measurement`).
     max_iter : ascent steps of the mode search from each start (0: no search, the curvature at
         the predicted mean).
     tol : stop the ascent when the Newton decrement is below it (:data:`LAPLACE_TOL`).
@@ -195,11 +195,11 @@ def laplace_scan(
     m = zx.shape[0]
     if m == 0:
         return LaplaceScan(pm, pc, 0, info)
-    pts = pack_points(zx, zy)
+    pts = pack_points(rec, zx, zy)
     pred = np.array([pm[0], pm[1], pc[0, 0], 0.5 * (pc[0, 1] + pc[1, 0]), pc[1, 1]])
     sums = np.zeros(5)
     out = np.empty(8)
-    passes = find_mode(pts, theta, pred, max_iter, tol, sums, out)
+    passes = find_mode(rec, pts, pred, max_iter, tol, sums, out)
     info[INFO_GAP] = out[6]
     info[INFO_TARGET] = out[7]
     a00, a01, a11 = out[3], out[4], out[5]

@@ -33,6 +33,7 @@ import math
 import numpy as np
 from numba import njit
 
+from smcmc.kernels.measurement import precision
 from smcmc.kernels.moves import predict
 from smcmc.kernels.proxy import ZX, ZY, expand
 
@@ -96,11 +97,11 @@ def _prior_terms(
 
 @njit(cache=True)
 def _evaluate(
-    pts: np.ndarray, e0: float, e1: float, theta: np.ndarray, pred: np.ndarray,
+    rec, pts: np.ndarray, e0: float, e1: float, pred: np.ndarray,
     prior_prec: np.ndarray, sums: np.ndarray, deriv: np.ndarray,
 ) -> float:
     """``f(e)``; writes ``[grad f (2), -grad^2 f (3), sum_i w_i]`` to ``deriv``."""
-    lik, sw = expand(pts, e0, e1, theta, sums)
+    lik, sw = expand(rec, pts, e0, e1, sums)
     lp, g0, g1 = _prior_terms(e0, e1, pred[0], pred[1], prior_prec[0], prior_prec[1],
                               prior_prec[2])
     deriv[0] = sums[0] + g0
@@ -114,7 +115,7 @@ def _evaluate(
 
 @njit(cache=True)
 def _ascend(
-    pts: np.ndarray, s0: float, s1: float, theta: np.ndarray, pred: np.ndarray,
+    rec, pts: np.ndarray, s0: float, s1: float, pred: np.ndarray,
     prior_prec: np.ndarray, max_iter: int, tol: float, sums: np.ndarray, out: np.ndarray,
 ) -> tuple[int, bool]:
     """Line-searched Newton/EM ascent of ``f`` from ``(s0, s1)`` (module docstring).
@@ -124,11 +125,11 @@ def _ascend(
     Returns the passes over the data and whether the rows in ``pts`` (and ``sums``) are those of
     the end point.
     """
-    p00, p01, p11 = theta[0], theta[1], theta[2]
+    p00, p01, p11 = precision(rec)
     deriv = np.empty(6)
     trial = np.empty(6)
     e0, e1 = s0, s1
-    f = _evaluate(pts, e0, e1, theta, pred, prior_prec, sums, deriv)
+    f = _evaluate(rec, pts, e0, e1, pred, prior_prec, sums, deriv)
     passes = 1
     current = True
     for _ in range(max_iter):
@@ -150,7 +151,7 @@ def _ascend(
         t = 1.0
         moved = False
         for _h in range(MAX_HALVINGS):
-            f_new = _evaluate(pts, e0 + t * d0, e1 + t * d1, theta, pred, prior_prec, sums, trial)
+            f_new = _evaluate(rec, pts, e0 + t * d0, e1 + t * d1, pred, prior_prec, sums, trial)
             passes += 1
             if f_new >= f + ARMIJO * t * decrement:
                 e0 += t * d0
@@ -170,15 +171,16 @@ def _ascend(
 
 
 @njit(cache=True)
-def _densest_block(pts: np.ndarray, pred: np.ndarray, theta: np.ndarray, out: np.ndarray) -> int:
+def _densest_block(rec, pts: np.ndarray, pred: np.ndarray, out: np.ndarray) -> int:
     """Mean of the points in the densest 3x3 block of cells inside the gate.
 
     Cells are ``sigma_z`` wide (the largest measurement sd), on the gate's bounding box, coarser
     if that would take more than :data:`MAX_CELLS_PER_AXIS` a side. Writes the block's mean to
     ``out`` and returns its number of points (0: no point in the gate).
     """
-    pdet = theta[0] * theta[2] - theta[1] * theta[1]
-    m00, m01, m11 = theta[2] / pdet, -theta[1] / pdet, theta[0] / pdet  # Sigma
+    p00, p01, p11 = precision(rec)
+    pdet = p00 * p11 - p01 * p01
+    m00, m01, m11 = p11 / pdet, -p01 / pdet, p00 / pdet  # Sigma
     s00 = pred[2] + m00
     s01 = pred[3] + m01
     s11 = pred[4] + m11
@@ -238,15 +240,15 @@ def _log_mass(f: float, a00: float, a01: float, a11: float) -> float:
 
 @njit(cache=True)
 def find_mode(
-    pts: np.ndarray, theta: np.ndarray, pred: np.ndarray, max_iter: int, tol: float,
+    rec, pts: np.ndarray, pred: np.ndarray, max_iter: int, tol: float,
     sums: np.ndarray, out: np.ndarray,
 ) -> int:
     """The mode of ``f`` (module docstring); leaves its gradient and Hessian rows in ``pts``.
 
     Parameters
     ----------
-    pts : (M, 8) packed points (:mod:`smcmc.kernels.proxy`); rows rewritten.
-    theta : likelihood constants.
+    rec : the measurement model's record (:mod:`smcmc.kernels.measurement`).
+    pts : (M, W) packed points (:mod:`smcmc.kernels.proxy`); rows rewritten.
     pred : ``[m_x, m_y, C_xx, C_xy, C_yy]``, the Gaussian predictive of the position.
     max_iter : ascent steps from each start (0: expand at ``m``, no search).
     tol : stop when the Newton decrement ``grad f^T d`` falls below it.
@@ -260,30 +262,31 @@ def find_mode(
     -------
     The number of passes over the data.
     """
+    p00, p01, p11 = precision(rec)
     c00, c01, c11 = pred[2], pred[3], pred[4]
     det = c00 * c11 - c01 * c01
     prior_prec = np.array([c11 / det, -c01 / det, c00 / det])
     out[6] = np.inf
     if max_iter == 0:
-        lik, sw = expand(pts, pred[0], pred[1], theta, sums)
+        lik, sw = expand(rec, pts, pred[0], pred[1], sums)
         out[0], out[1], out[2], out[7] = pred[0], pred[1], lik, sw
         out[3], out[4], out[5] = prior_prec[0] - sums[2], prior_prec[1] - sums[3], (
             prior_prec[2] - sums[4])
         return 1
-    passes, current = _ascend(pts, pred[0], pred[1], theta, pred, prior_prec, max_iter, tol,
+    passes, current = _ascend(rec, pts, pred[0], pred[1], pred, prior_prec, max_iter, tol,
                               sums, out)
     start = np.empty(2)
-    if _densest_block(pts, pred, theta, start) >= MIN_BLOCK_POINTS:
+    if _densest_block(rec, pts, pred, start) >= MIN_BLOCK_POINTS:
         # A block that lies within two measurement sds of the mode is the mode's own.
         d0, d1 = start[0] - out[0], start[1] - out[1]
-        far = d0 * d0 * theta[0] + 2.0 * d0 * d1 * theta[1] + d1 * d1 * theta[2] > 4.0
+        far = d0 * d0 * p00 + 2.0 * d0 * d1 * p01 + d1 * d1 * p11 > 4.0
         if far:
             other = np.empty(8)
-            n2, current2 = _ascend(pts, start[0], start[1], theta, pred, prior_prec,
+            n2, current2 = _ascend(rec, pts, start[0], start[1], pred, prior_prec,
                                    max_iter, tol, sums, other)
             passes += n2
             e0, e1 = other[0] - out[0], other[1] - out[1]
-            same = e0 * e0 * theta[0] + 2.0 * e0 * e1 * theta[1] + e1 * e1 * theta[2] < 1e-2
+            same = e0 * e0 * p00 + 2.0 * e0 * e1 * p01 + e1 * e1 * p11 < 1e-2
             if not same:
                 mass_a = _log_mass(out[2], out[3], out[4], out[5])
                 mass_b = _log_mass(other[2], other[3], other[4], other[5])
@@ -300,7 +303,7 @@ def find_mode(
                 out[7] = other[7]
                 current = current2
     if not current:
-        _, sw = expand(pts, out[0], out[1], theta, sums)
+        _, sw = expand(rec, pts, out[0], out[1], sums)
         out[7] = sw
         passes += 1
     return passes

@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from smcmc.kernels.likelihood import loglik_sum
+from smcmc.kernels.measurement import loglik_sum
 from smcmc.kernels.moves import affine_noise, predict
 
 
@@ -42,7 +42,7 @@ def bootstrap_scan(
     zy: np.ndarray,
     a: np.ndarray,
     chol_q: np.ndarray,
-    theta: np.ndarray,
+    rec,
     rng,
 ):
     """Propagate, weight by the full likelihood, estimate, and resample systematically.
@@ -58,7 +58,7 @@ def bootstrap_scan(
     for j in range(n):
         predict(a, prev[j], work)
         affine_noise(work, chol_q, rng, parts[j])
-        logw[j] = loglik_sum(zx, zy, parts[j, 0], parts[j, 1], theta)
+        logw[j] = loglik_sum(rec, zx, zy, parts[j, 0], parts[j, 1])
     w = np.exp(logw - np.max(logw))
     w /= np.sum(w)
     mean = np.zeros(4)

@@ -14,9 +14,10 @@ coefficients ``c = [k_x - h_x, k_y - h_y, (k_x^2 - h_x^2)/2, k_x k_y - h_x h_y,
 it costs O(1) per move; the first-order proxy of the paper (eq. (proxycalc)) is the special case
 with the last three coefficients zero.
 
-Points travel as rows of one ``(M, 8)`` array, ``[z_x, z_y, g_x, g_y, H_xx, H_xy, H_yy,
-cached l_i]``: a randomly drawn point then costs one 64-byte cache line instead of eight
-scattered loads.
+Points travel as rows of one ``(M, W)`` array, ``[z_x, z_y, g_x, g_y, H_xx, H_xy, H_yy,
+cached l_i, ...]``, built by the model's ``pack_points``: for the uniform model ``W = 8``, and a
+randomly drawn point then costs one 64-byte cache line instead of eight scattered loads. A model
+with per-point constants keeps them in the columns after these (:mod:`smcmc.kernels.clutter_map`).
 """
 
 from __future__ import annotations
@@ -26,11 +27,8 @@ import math
 import numpy as np
 from numba import njit
 
-from smcmc.kernels.likelihood import quad
-
-#: Columns of the packed point array.
-ZX, ZY, GX, GY, HXX, HXY, HYY, CACHED = range(8)
-PACKED_WIDTH = 8
+from smcmc.kernels.likelihood import CACHED, GX, GY, HXX, HXY, HYY, ZX, ZY, quad
+from smcmc.kernels.measurement import expansion_row, point_bound, precision
 
 #: Slack added to every range bound: the terms are computed in floating point, and a bound of
 #: exactly 0 (second-order proxies without clutter) must still cover their rounding, which for
@@ -39,76 +37,33 @@ ROUNDING_SLACK = 1e-9
 
 
 @njit(cache=True)
-def pack_points(zx: np.ndarray, zy: np.ndarray) -> np.ndarray:
-    """The ``(M, 8)`` packed array with the coordinates filled in and the rest zero."""
-    pts = np.zeros((zx.shape[0], PACKED_WIDTH))
-    for i in range(zx.shape[0]):
-        pts[i, ZX] = zx[i]
-        pts[i, ZY] = zy[i]
-    return pts
-
-
-#: Beyond ``t = log(c/a) + q/2 > FAR_WEIGHT`` a point's weight ``w < e^-40 = 4e-18`` and its
-#: share of the log-likelihood above ``log c`` is as small: its rows are stored as zeros without
-#: an ``exp``. The remainder bounds cover the neglected terms many times over
-#: (:data:`ROUNDING_SLACK`).
-FAR_WEIGHT = 40.0
-
-
-@njit(cache=True)
-def expand(
-    pts: np.ndarray, e0: float, e1: float, theta: np.ndarray, sums: np.ndarray
-) -> tuple[float, float]:
+def expand(rec, pts: np.ndarray, e0: float, e1: float, sums: np.ndarray) -> tuple[float, float]:
     """Write every point's gradient and Hessian at ``e`` into ``pts`` and their sums into ``sums``.
 
-    ``grad l_i = w_i v_i`` and ``H_i = w_i (1 - w_i) v_i v_i^T - w_i Sigma^{-1}`` with
-    ``v_i = Sigma^{-1}(z_i - e)`` (paper eqs. (gradient) and (Hessian)): one ``exp`` and one
-    ``log1p`` a point near ``e``, nothing for far ones (:data:`FAR_WEIGHT`).
+    The model's :func:`~smcmc.kernels.measurement.expansion_row` gives each row's numbers
+    (paper eqs. (gradient) and (Hessian)): one ``exp`` and one ``log1p`` a point near ``e``,
+    nothing for far ones, whose rows are stored as zeros.
 
     Returns
     -------
-    loglik : ``sum_i l_i(e)`` less a constant (``M log c``, or ``M log a`` without clutter), for
-        comparing positions of the same scan (:mod:`smcmc.kernels.mode`).
+    loglik : ``sum_i l_i(e)`` less a constant (``M log c``, or ``M log a`` without clutter, for
+        the uniform model), for comparing positions of the same scan (:mod:`smcmc.kernels.mode`).
     sum_w : ``sum_i w_i``, the expected number of target points.
     """
-    p00, p01, p11 = theta[0], theta[1], theta[2]
-    clutter = theta[4] > 0.0
-    offset = theta[5] - theta[3]  # log(c / a)
     s = np.zeros(5)
     lik = 0.0
     sw = 0.0
     for i in range(pts.shape[0]):
-        dx = pts[i, ZX] - e0
-        dy = pts[i, ZY] - e1
-        q = quad(dx, dy, p00, p01, p11)
-        if clutter:
-            t = offset + 0.5 * q
-            if t > FAR_WEIGHT:
-                for c in range(GX, CACHED):
-                    pts[i, c] = 0.0
-                continue
-            # w = 1 / (1 + e^t) and l_i - log c = log(1 + e^-t), without overflow either way.
-            if t >= 0.0:
-                r = math.exp(-t)
-                w = r / (1.0 + r)
-                lik += math.log1p(r)
-            else:
-                r = math.exp(t)
-                w = 1.0 / (1.0 + r)
-                lik += math.log1p(r) - t
-        else:
-            w = 1.0
-            lik -= 0.5 * q
+        row = pts[i]
+        near, li, w, g0, g1, h00, h01, h11 = expansion_row(rec, row, row[ZX] - e0, row[ZY] - e1)
+        if not near:
+            for c in range(GX, CACHED):
+                row[c] = 0.0
+            continue
+        lik += li
         sw += w
-        v0 = p00 * dx + p01 * dy
-        v1 = p01 * dx + p11 * dy
-        u = w * (1.0 - w)
-        g0, g1 = w * v0, w * v1
-        h00 = u * v0 * v0 - w * p00
-        h01 = u * v0 * v1 - w * p01
-        h11 = u * v1 * v1 - w * p11
-        pts[i, GX], pts[i, GY] = g0, g1
-        pts[i, HXX], pts[i, HXY], pts[i, HYY] = h00, h01, h11
+        row[GX], row[GY] = g0, g1
+        row[HXX], row[HXY], row[HYY] = h00, h01, h11
         s[0] += g0
         s[1] += g1
         s[2] += h00
@@ -176,8 +131,7 @@ def residual_range(
 
 @njit(cache=True)
 def point_bounds(
-    pts: np.ndarray, e0: float, e1: float, theta: np.ndarray, lam_max: float, radius: float,
-    out: np.ndarray,
+    rec, pts: np.ndarray, e0: float, e1: float, lam_max: float, radius: float, out: np.ndarray,
 ) -> None:
     """Per-point third-derivative bounds ``T_i`` valid for every position within ``radius`` of
     ``e`` (Euclidean, in position space).
@@ -195,21 +149,15 @@ def point_bounds(
     smaller for the points well inside the target's peak and for far clutter, which are most
     points: those go to the subsampled stratum, the few others are summed exactly.
     """
-    if theta[4] <= 0.0:
-        out[:] = 0.0  # no clutter: the terms are quadratic and every remainder vanishes
-        return
-    log_kappa = theta[5] - theta[3]
+    p00, p01, p11 = precision(rec)
     rho = radius * math.sqrt(lam_max)
     scale = lam_max**1.5
     for i in range(pts.shape[0]):
-        dx = pts[i, ZX] - e0
-        dy = pts[i, ZY] - e1
-        d = math.sqrt(quad(dx, dy, theta[0], theta[1], theta[2]))
-        lo = max(d - rho, 0.0)
-        hi = d + rho
-        w_lo = 1.0 / (1.0 + math.exp(min(log_kappa + 0.5 * lo * lo, 700.0)))
-        one_minus_w_hi = 1.0 / (1.0 + math.exp(max(-(log_kappa + 0.5 * hi * hi), -700.0)))
-        out[i] = scale * min(w_lo, one_minus_w_hi) * hi * (3.0 + hi * hi)
+        row = pts[i]
+        dx = row[ZX] - e0
+        dy = row[ZY] - e1
+        d = math.sqrt(quad(dx, dy, p00, p01, p11))
+        out[i] = point_bound(rec, row, d, rho, scale)
 
 
 @njit(cache=True)
@@ -254,7 +202,7 @@ def split_exact(
     for i in range(m):
         if min(tb[i], bound) > cut:
             if i != n:
-                for c in range(PACKED_WIDTH):
+                for c in range(pts.shape[1]):
                     tmp = pts[n, c]
                     pts[n, c] = pts[i, c]
                     pts[i, c] = tmp

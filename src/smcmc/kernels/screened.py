@@ -61,14 +61,13 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from smcmc.kernels.likelihood import log_term, loglik_sum
+from smcmc.kernels.measurement import loglik_sum, pack_points, precision, row_log_term
 from smcmc.kernels.mode import find_mode, predictive_moments
 from smcmc.kernels.moves import joint_draw, propose, start_at
 from smcmc.kernels.proxy import (
     CACHED,
     expand,
     move_coefficients,
-    pack_points,
     point_bounds,
     proxy_sum,
     residual_range,
@@ -202,7 +201,7 @@ class Strata(NamedTuple):
 @njit(cache=True)
 def build_strata(
     pts: np.ndarray, cache_gen: np.ndarray, tb: np.ndarray, sums: np.ndarray, e0: float,
-    e1: float, theta: np.ndarray, bound: float, budget: float,
+    e1: float, rec, bound: float, budget: float,
 ) -> Strata:
     """Split the points after an expansion (strata step): the rows are reordered so that the
     exact stratum comes first, ``cache_gen`` moving with them, and ``tb`` receives the
@@ -221,9 +220,10 @@ def build_strata(
     if lam_min <= 0.0:
         return Strata(0, bound, 0.0)
     ball = BALL_SDS / np.sqrt(lam_min)
-    tr = 0.5 * (theta[0] + theta[2])
-    lam_max = tr + np.sqrt(tr * tr - (theta[0] * theta[2] - theta[1] * theta[1]))
-    point_bounds(pts, e0, e1, theta, lam_max, ball, tb)
+    p00, p01, p11 = precision(rec)
+    tr = 0.5 * (p00 + p11)
+    lam_max = tr + np.sqrt(tr * tr - (p00 * p11 - p01 * p01))
+    point_bounds(rec, pts, e0, e1, lam_max, ball, tb)
     n_exact, rest = split_exact(pts, cache_gen, tb, bound, budget)
     return Strata(n_exact, rest, ball)
 
@@ -253,7 +253,7 @@ class FirstExpansion(NamedTuple):
 
 @njit(cache=True)
 def first_expansion(
-    prev: np.ndarray, a: np.ndarray, chol_q: np.ndarray, pts: np.ndarray, theta: np.ndarray,
+    prev: np.ndarray, a: np.ndarray, chol_q: np.ndarray, pts: np.ndarray, rec,
     newton: int, sums: np.ndarray,
 ) -> FirstExpansion:
     """Expand at the mode of the position posterior under the Gaussian predictive of ``prev``
@@ -262,7 +262,7 @@ def first_expansion(
     pred_moments = np.empty(5)
     predictive_moments(prev, a, chol_q, pred_moments)
     mode = np.empty(8)
-    n_passes = find_mode(pts, theta, pred_moments, newton, MODE_TOL, sums, mode)
+    n_passes = find_mode(rec, pts, pred_moments, newton, MODE_TOL, sums, mode)
     return FirstExpansion(mode[0], mode[1], n_passes, mode[6], mode[7])
 
 
@@ -338,7 +338,7 @@ class StratumSum(NamedTuple):
 
 @njit(cache=True)
 def exact_stratum(
-    pts: np.ndarray, theta: np.ndarray, coef: np.ndarray, q: Decision, n_exact: int,
+    rec, pts: np.ndarray, coef: np.ndarray, q: Decision, n_exact: int,
     ws: SubsampleWork, use_cache: bool, exact_buf: np.ndarray,
 ) -> StratumSum:
     """Sum the residuals of rows ``[0, n_exact)`` exactly (correct step, exact stratum),
@@ -352,12 +352,13 @@ def exact_stratum(
     ev = 0
     # Written out like decide_packed's loop (its comment says why).
     for i in range(n_exact):
-        lp = log_term(pts[i, 0] - xs0, pts[i, 1] - xs1, theta)
+        row = pts[i]
+        lp = row_log_term(rec, row, row[0] - xs0, row[1] - xs1)
         ev += 1
         if use_cache and cache_gen[i] == gen:
             lc = pts[i, CACHED]
         else:
-            lc = log_term(pts[i, 0] - x0, pts[i, 1] - x1, theta)
+            lc = row_log_term(rec, row, row[0] - x0, row[1] - x1)
             ev += 1
             if use_cache:
                 pts[i, CACHED] = lc
@@ -399,14 +400,14 @@ def commit_cache(
 @njit(cache=True)
 def screened_scan(
     prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, a: np.ndarray, chol_q: np.ndarray,
-    q_prec: np.ndarray, chol_prop: np.ndarray, n_iter: int, n_burn: int, theta: np.ndarray,
+    q_prec: np.ndarray, chol_prop: np.ndarray, n_iter: int, n_burn: int, rec,
     bound: float, cfg: ScreenConfig, rng,
 ):
     """Run the ``N = n_iter`` iterations of one scan (module docstring).
 
     Parameters
     ----------
-    prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, theta, rng :
+    prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, rec, rng :
         as :func:`smcmc.kernels.smcmc.standard_scan`.
     bound : ``Y`` for first-order proxies, ``T`` for second-order ones
         (:func:`smcmc.kernels.proxy.residual_range`).
@@ -426,7 +427,7 @@ def screened_scan(
     evaluations = 0
     expansion_evaluations = 0
     expansions = 0
-    pts = pack_points(zx, zy)
+    pts = pack_points(rec, zx, zy)
     sums = np.zeros(5)
     coef = np.zeros(5)
     ws = subsample_work(m, True)
@@ -460,7 +461,7 @@ def screened_scan(
     screen = cfg.delayed
     guard_state = 0
     if m > 0:
-        first = first_expansion(prev, a, chol_q, pts, theta, cfg.newton, sums)
+        first = first_expansion(prev, a, chol_q, pts, rec, cfg.newton, sums)
         expansion_evaluations += m * first.passes
         expansions += first.passes
         e0, e1 = first.e0, first.e1
@@ -478,7 +479,7 @@ def screened_scan(
         joint_draw(prev, a, chol_q, rng, xprev, x, work)
     cur = 0.0
     if exact_stage2:
-        cur = loglik_sum(zx, zy, x[0], x[1], theta)
+        cur = loglik_sum(rec, zx, zy, x[0], x[1])
         evaluations += m
     check_at = n_burn // 2  # the guard looks at the second stages of burn-in's first half
     window_passes = 0
@@ -490,7 +491,7 @@ def screened_scan(
         if it == n_burn and n_burn > 0 and m > 0 and cfg.settle:
             n_avg = n_burn - half
             e0, e1 = burn_sum0 / n_avg, burn_sum1 / n_avg
-            expand(pts, e0, e1, theta, sums)
+            expand(rec, pts, e0, e1, sums)
             expansion_evaluations += m
             expansions += 1
             split, drawn, stages = False, 0, 0
@@ -511,7 +512,7 @@ def screened_scan(
                 if passed:
                     passes[move] += 1
                     if exact_stage2:
-                        prop = loglik_sum(zx, zy, xs[0], xs[1], theta)
+                        prop = loglik_sum(rec, zx, zy, xs[0], xs[1])
                         evaluations += m
                         s = m
                         acc = prop - cur - total > m * (psi - proxy_mean)
@@ -528,7 +529,7 @@ def screened_scan(
                             )
                             q = Decision(x[0], x[1], xs[0], xs[1], psi, r_bound, proxy_mean)
                             part = exact_stratum(
-                                pts, theta, coef, q, n_exact, ws, cfg.cache, exact_buf
+                                rec, pts, coef, q, n_exact, ws, cfg.cache, exact_buf
                             )
                             shift, ev = part.shift, part.evaluations
                             m_rest = m - n_exact
@@ -543,7 +544,7 @@ def screened_scan(
                                     x[0], x[1], xs[0], xs[1], 0.0, r_bound, shift / m_rest
                                 )
                                 verdict = decide_packed(
-                                    pts[n_exact:], theta, coef, q, sched_rest, ws_rest,
+                                    rec, pts[n_exact:], coef, q, sched_rest, ws_rest,
                                     cfg.cache, rng,
                                 )
                                 acc, s_rest, w = verdict.accept, verdict.size, verdict.looks
@@ -554,7 +555,7 @@ def screened_scan(
                                 cfg.order, bound, x[0], x[1], xs[0], xs[1], e0, e1
                             )
                             q = Decision(x[0], x[1], xs[0], xs[1], psi, r_bound, proxy_mean)
-                            verdict = decide_packed(pts, theta, coef, q, sched, ws, cfg.cache, rng)
+                            verdict = decide_packed(rec, pts, coef, q, sched, ws, cfg.cache, rng)
                             acc, s, w = verdict.accept, verdict.size, verdict.looks
                             ev = verdict.evaluations
                             drawn += s
@@ -562,8 +563,8 @@ def screened_scan(
                         looks[it, move] = w
                         evaluations += ev
                         if cfg.audit:
-                            full = loglik_sum(zx, zy, xs[0], xs[1], theta) - loglik_sum(
-                                zx, zy, x[0], x[1], theta
+                            full = loglik_sum(rec, zx, zy, xs[0], xs[1]) - loglik_sum(
+                                rec, zx, zy, x[0], x[1]
                             )
                             if ((full - total) / m + proxy_mean > psi) != acc:
                                 disagreements[move] += 1
@@ -583,7 +584,7 @@ def screened_scan(
                     xprev[:] = xprev_s
         if stratified and not split and stages > 0 and drawn >= m:
             n_exact, rest_bound, ball = build_strata(
-                pts, cache_gen, tb, sums, e0, e1, theta, bound, drawn / stages
+                pts, cache_gen, tb, sums, e0, e1, rec, bound, drawn / stages
             )
             perm_rest[: m - n_exact] = np.arange(m - n_exact)
             ends_rest, logs_rest = look_schedule(
@@ -598,7 +599,7 @@ def screened_scan(
             screen = False
             exact_stage2 = True
             guard_state = GUARD_STAGE2
-            cur = loglik_sum(zx, zy, x[0], x[1], theta)
+            cur = loglik_sum(rec, zx, zy, x[0], x[1])
             evaluations += m
         if it < n_burn:
             if it >= half:
@@ -610,7 +611,7 @@ def screened_scan(
                 and far_from_expansion(x[0], x[1], e0, e1, sums, cfg.rho)
             ):
                 e0, e1 = x[0], x[1]
-                expand(pts, e0, e1, theta, sums)
+                expand(rec, pts, e0, e1, sums)
                 expansion_evaluations += m
                 expansions += 1
                 since = 0

@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from smcmc.kernels.likelihood import loglik_sum
+from smcmc.kernels.measurement import loglik_sum
 from smcmc.kernels.moves import affine_noise, joint_draw, predict, propose, refine_threshold
 from smcmc.kernels.subsample import (
     GEN,
@@ -111,7 +111,7 @@ def standard_scan(
     chol_prop: np.ndarray,
     n_iter: int,
     n_burn: int,
-    theta: np.ndarray,
+    rec,
     rng,
 ):
     """Run the ``N = n_iter`` MH iterations of one scan on the full data.
@@ -123,7 +123,7 @@ def standard_scan(
     a, chol_q, q_prec : ``A``, ``chol(Q)`` and ``Q^{-1}`` of this interval.
     chol_prop : ``chol(Sigma_q)`` of the refinement random walk.
     n_iter, n_burn : ``N`` and ``N_burn``; ``N - N_burn`` samples are kept.
-    theta : likelihood constants (:mod:`smcmc.kernels.likelihood`).
+    rec : the scan's measurement-model record (:mod:`smcmc.kernels.measurement`).
     rng : numpy ``Generator``.
 
     Returns
@@ -145,11 +145,11 @@ def standard_scan(
     pred = np.empty(4)
     work = np.empty(4)
     joint_draw(prev, a, chol_q, rng, xprev, x, work)
-    cur = loglik_sum(zx, zy, x[0], x[1], theta)
+    cur = loglik_sum(rec, zx, zy, x[0], x[1])
     evaluations = m
     for it in range(n_iter):
         joint_draw(prev, a, chol_q, rng, xprev_s, xs, work)
-        prop = loglik_sum(zx, zy, xs[0], xs[1], theta)
+        prop = loglik_sum(rec, zx, zy, xs[0], xs[1])
         evaluations += m
         if prop - cur > np.log(rng.random()):
             xprev[:] = xprev_s
@@ -159,7 +159,7 @@ def standard_scan(
         predict(a, xprev, pred)
         affine_noise(x, chol_prop, rng, xs)
         threshold = refine_threshold(x, xs, pred, q_prec, np.log(rng.random()))
-        prop = loglik_sum(zx, zy, xs[0], xs[1], theta)
+        prop = loglik_sum(rec, zx, zy, xs[0], xs[1])
         evaluations += m
         if prop - cur > threshold:
             x[:] = xs
@@ -173,7 +173,7 @@ def standard_scan(
 @njit(cache=True)
 def subsampled_scan(
     prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, a: np.ndarray, chol_q: np.ndarray,
-    q_prec: np.ndarray, chol_prop: np.ndarray, n_iter: int, n_burn: int, theta: np.ndarray,
+    q_prec: np.ndarray, chol_prop: np.ndarray, n_iter: int, n_burn: int, rec,
     cfg: PaperConfig, rng,
 ):
     """Run the ``N = n_iter`` iterations of one scan with adaptive subsampling (Algorithm 2).
@@ -185,7 +185,7 @@ def subsampled_scan(
 
     Parameters
     ----------
-    prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, theta, rng :
+    prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, rec, rng :
         as :func:`standard_scan`.
     cfg : :class:`PaperConfig`.
 
@@ -218,13 +218,13 @@ def subsampled_scan(
 
     predict(a, prev.sum(axis=0) / prev.shape[0], pred)
     e0, e1 = pred[0], pred[1]
-    expansion_gradients(zx, zy, e0, e1, theta, gx, gy, gstat)
+    expansion_gradients(rec, zx, zy, e0, e1, gx, gy, gstat)
     gradient_evaluations += m
     joint_draw(prev, a, chol_q, rng, xprev, x, work)
     for it in range(n_iter):
         if it == n_burn and n_burn > 0:
             e0, e1 = x[0], x[1]
-            expansion_gradients(zx, zy, e0, e1, theta, gx, gy, gstat)
+            expansion_gradients(rec, zx, zy, e0, e1, gx, gy, gstat)
             gradient_evaluations += m
         for move in range(2):
             threshold = propose(
@@ -241,12 +241,12 @@ def subsampled_scan(
                 )
                 proxy_mean = (gstat[0] * (xs[0] - x[0]) + gstat[1] * (xs[1] - x[1])) / m
                 q = Decision(x[0], x[1], xs[0], xs[1], psi, r_bound, proxy_mean)
-                verdict = decide(zx, zy, gx, gy, theta, q, rule, ws, use_cache, rng)
+                verdict = decide(rec, zx, zy, gx, gy, q, rule, ws, use_cache, rng)
                 acc, s, w, ev = verdict.accept, verdict.size, verdict.looks, verdict.evaluations
                 sizes[it, move] = s
                 looks[it, move] = w
                 evaluations += ev
-                if audit and (exact_gap(zx, zy, x[0], x[1], xs[0], xs[1], psi, theta) > 0.0) != acc:
+                if audit and (exact_gap(rec, zx, zy, x[0], x[1], xs[0], xs[1], psi) > 0.0) != acc:
                     disagreements[move] += 1
                 if acc and use_cache:
                     # The proposal's terms just computed are the new state's: keep them.

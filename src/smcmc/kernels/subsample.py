@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from smcmc.kernels.likelihood import grad_term, log_term
+from smcmc.kernels.measurement import grad_term, log_term, row_log_term
 
 #: Range-bound modes (:func:`range_bound`).
 BOUND_TAYLOR, BOUND_DATA_FREE, BOUND_TIGHTER = 0, 1, 2
@@ -227,16 +227,16 @@ def range_bound(
 
 @njit(cache=True)
 def decide(
-    zx: np.ndarray, zy: np.ndarray, gx: np.ndarray, gy: np.ndarray, theta: np.ndarray,
+    rec, zx: np.ndarray, zy: np.ndarray, gx: np.ndarray, gy: np.ndarray,
     q: Decision, rule: Stopping, ws: SubsampleWork, use_cache: bool, rng,
 ) -> Verdict:
     """One subsampled MH decision (Algorithm 3).
 
     Parameters
     ----------
+    rec : the measurement model's record (:mod:`smcmc.kernels.measurement`).
     zx, zy : the scan's points.
     gx, gy : per-point gradients at the expansion point.
-    theta : likelihood constants (:mod:`smcmc.kernels.likelihood`).
     q : :class:`Decision`, the move and its threshold.
     rule : :class:`Stopping`, the constants ``delta, gamma, p``.
     ws : :class:`SubsampleWork`; its permutation, uniforms and cursor move on, and with
@@ -277,12 +277,12 @@ def decide(
             i = perm[j]
             perm[j] = perm[t]
             perm[t] = i
-            lp = log_term(zx[i] - xs0, zy[i] - xs1, theta)
+            lp = log_term(rec, i, zx[i] - xs0, zy[i] - xs1)
             evaluations += 1
             if use_cache and cache_gen[i] == gen:
                 lc = cache_val[i]
             else:
-                lc = log_term(zx[i] - x0, zy[i] - x1, theta)
+                lc = log_term(rec, i, zx[i] - x0, zy[i] - x1)
                 evaluations += 1
                 if use_cache:
                     cache_val[i] = lc
@@ -304,20 +304,20 @@ def decide(
 
 @njit(cache=True)
 def exact_gap(
-    zx: np.ndarray, zy: np.ndarray, x0: float, x1: float, xs0: float, xs1: float,
-    psi: float, theta: np.ndarray,
+    rec, zx: np.ndarray, zy: np.ndarray, x0: float, x1: float, xs0: float, xs1: float,
+    psi: float,
 ) -> float:
     """``Lambda^{M} - psi`` on the full data: the audit's reference decision is ``> 0``."""
     m = zx.shape[0]
     acc = 0.0
     for i in range(m):
-        acc += log_term(zx[i] - xs0, zy[i] - xs1, theta) - log_term(zx[i] - x0, zy[i] - x1, theta)
+        acc += log_term(rec, i, zx[i] - xs0, zy[i] - xs1) - log_term(rec, i, zx[i] - x0, zy[i] - x1)
     return acc / m - psi
 
 
 @njit(cache=True)
 def expansion_gradients(
-    zx: np.ndarray, zy: np.ndarray, e0: float, e1: float, theta: np.ndarray,
+    rec, zx: np.ndarray, zy: np.ndarray, e0: float, e1: float,
     gx: np.ndarray, gy: np.ndarray, out: np.ndarray,
 ) -> None:
     """Store every ``grad l_i(x+)`` in ``gx, gy`` and write ``[G_x, G_y, span_x, span_y]`` to
@@ -327,7 +327,7 @@ def expansion_gradients(
     lo0 = lo1 = np.inf
     hi0 = hi1 = -np.inf
     for i in range(zx.shape[0]):
-        _, g0, g1 = grad_term(zx[i] - e0, zy[i] - e1, theta)
+        _, g0, g1 = grad_term(rec, i, zx[i] - e0, zy[i] - e1)
         gx[i] = g0
         gy[i] = g1
         sx += g0
@@ -364,7 +364,7 @@ def look_schedule(m: int, first: int, gamma: float, delta: float, p: float):
 
 @njit(cache=True)
 def decide_packed(
-    pts: np.ndarray, theta: np.ndarray, coef: np.ndarray, q: Decision, sched: Schedule,
+    rec, pts: np.ndarray, coef: np.ndarray, q: Decision, sched: Schedule,
     ws: SubsampleWork, use_cache: bool, rng,
 ) -> Verdict:
     """One subsampled decision, as :func:`decide`, on packed points with any-order proxies.
@@ -408,12 +408,12 @@ def decide_packed(
             perm[j] = perm[t]
             perm[t] = i
             row = pts[i]
-            lp = log_term(row[0] - xs0, row[1] - xs1, theta)
+            lp = row_log_term(rec, row, row[0] - xs0, row[1] - xs1)
             evaluations += 1
             if use_cache and cache_gen[i] == gen:
                 lc = row[7]
             else:
-                lc = log_term(row[0] - x0, row[1] - x1, theta)
+                lc = row_log_term(rec, row, row[0] - x0, row[1] - x1)
                 evaluations += 1
                 if use_cache:
                     row[7] = lc
