@@ -4,4 +4,5 @@ Importing the package registers every measurement model's kernel module with
 :mod:`smcmc.kernels.measurement`, so that any kernel compiled for a model's record finds it.
 """
 
+from smcmc.kernels import clutter_map as clutter_map  # registers MappedClutter
 from smcmc.kernels import likelihood as likelihood  # registers UniformClutter

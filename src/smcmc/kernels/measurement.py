@@ -4,8 +4,8 @@ A measurement model is a typed record of its constants (a ``NamedTuple``, so tha
 and caches the kernels compiled for it) plus one module of compiled functions, registered here
 with :func:`register`. The kernels call the functions below; each call is resolved at compile
 time, by the record's type, to the registered module's function (``numba.extending.overload``),
-so the interface costs nothing at run time and the kernels' on-disk cache keeps working (a first-class function
-or a closure would be recompiled in every new process).
+so the interface costs nothing at run time and the kernels' on-disk cache keeps working (a
+first-class function or a closure would be recompiled in every new process).
 
 What a model provides (each module documents its formulas):
 
