@@ -317,11 +317,24 @@ def read_truth(path: str | Path, flag: str = "truth") -> np.ndarray:
 
 
 def save_scenario(path: str | Path, scenario: Scenario) -> None:
-    """Write a whole scenario (scans, truth, prior, model, config) to an NPZ archive."""
+    """Write a whole scenario (scans, truth, prior, model, config) to an NPZ archive.
+
+    Only scenarios of the uniform clutter model: one with a clutter map
+    (:class:`smcmc.clutter_map.MappedClutterLikelihood`) is refused with a ``ValueError``.
+    """
     path = Path(path)
     if path.suffix.lower() != ".npz":
         raise ValueError(f"scenario file must end in .npz; got {path.name!r}")
     meas = scenario.model.measurement
+    if not isinstance(meas, PoissonClutterLikelihood):
+        # The archive's model record is the uniform model's, validated field by field on
+        # reading; a clutter map is not part of it, and dropping it silently would change the
+        # model the scans are tracked with.
+        raise ValueError(
+            f"scenario: its measurement model is a {type(meas).__name__}, and a scenario "
+            "archive holds the uniform clutter model only; write the scans with write_scans "
+            "(and a clutter map with ClutterMap.save) instead"
+        )
     model = {
         "dt": scenario.model.motion.dt,
         "sigma_x": scenario.model.motion.sigma_x,

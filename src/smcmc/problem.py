@@ -112,8 +112,14 @@ def make_problem(scenario, scans, model, prior_mean, prior_cov, truth, times) ->
     # them here, so that a run's seconds are the filtering's alone.
     meas = model.measurement
     _ = meas.hessian_bound, meas.third_derivative_bound
-    records = tuple(meas.scan_record(x, y) for x, y in zip(zx, zy, strict=True))
-    return Problem(model, tuple(zx), tuple(zy), mean, cov, dts, truth, records)
+    records = []
+    for k, (x, y) in enumerate(zip(zx, zy, strict=True)):
+        try:
+            records.append(meas.scan_record(x, y))
+        except ValueError as exc:
+            # A clutter map that does not cover a scan's points: say which scan.
+            raise ValueError(f"{exc} (scans[{k}])") from None
+    return Problem(model, tuple(zx), tuple(zy), mean, cov, dts, truth, tuple(records))
 
 
 def initial_particles(problem: Problem, base: np.random.SeedSequence, n: int) -> np.ndarray:

@@ -68,6 +68,14 @@ class ScenarioConfig:
         Direction of :math:`u` in radians, ``(cos, sin)``; the same at every scan, so the
         cluster follows the target. ``None`` (default): drawn uniformly once per scenario from
         the scenario's cluster stream.
+    clutter_map : ClutterMap, dict or None
+        A clutter map (:class:`smcmc.clutter_map.ClutterMap`, or its :meth:`~smcmc.clutter_map.
+        ClutterMap.to_dict` record): clutter is then drawn from the map (a Poisson count of mean
+        :math:`\int c\, dA`, points by cell), the truth stays inside the map's extent, and
+        :attr:`model` uses :class:`~smcmc.clutter_map.MappedClutterLikelihood`. The map fixes
+        ``lambda_clutter``, ``clutter_area`` and ``clutter_center`` (its count, the area and
+        centre of its extent): they are set to those values, and giving them other values than
+        their defaults is an error. ``None`` (default): uniform clutter.
 
     Notes
     -----
@@ -91,9 +99,12 @@ class ScenarioConfig:
     cluster_offset: float = 3.0
     cluster_sd: float = 1.0
     cluster_angle: float | None = None
+    clutter_map: Any = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
+        if self.clutter_map is not None:
+            self._apply_clutter_map()
         set_(self, "n_steps", v.positive_int("n_steps", self.n_steps))
         set_(self, "cluster_rate", v.nonnegative_float("cluster_rate", self.cluster_rate))
         set_(self, "cluster_offset", v.nonnegative_float("cluster_offset", self.cluster_offset))
@@ -110,12 +121,15 @@ class ScenarioConfig:
         prior_cov = v.spd_matrix("prior_cov", self.prior_cov, STATE_DIM)
         set_(self, "prior_cov", v.bounded_array("prior_cov", prior_cov))
         # The model objects validate the remaining fields and name them in their errors.
-        model = TrackingModel(
-            ConstantVelocity(self.dt, self.sigma_x),
-            PoissonClutterLikelihood(
+        if self.clutter_map is None:
+            meas = PoissonClutterLikelihood(
                 self.lambda_target, self.lambda_clutter, self.clutter_area, self.meas_cov
-            ),
-        )
+            )
+        else:
+            from smcmc.clutter_map import MappedClutterLikelihood
+
+            meas = MappedClutterLikelihood(self.lambda_target, self.clutter_map, self.meas_cov)
+        model = TrackingModel(ConstantVelocity(self.dt, self.sigma_x), meas)
         set_(self, "dt", model.motion.dt)
         set_(self, "sigma_x", model.motion.sigma_x)
         set_(self, "lambda_target", model.measurement.lambda_target)
@@ -123,6 +137,35 @@ class ScenarioConfig:
         set_(self, "clutter_area", model.measurement.clutter_area)
         set_(self, "meas_cov", model.measurement.meas_cov)
         set_(self, "_model", model)
+
+    def _apply_clutter_map(self) -> None:
+        """Validate :attr:`clutter_map` and set the clutter fields it fixes."""
+        from smcmc.clutter_map import ClutterMap
+
+        cmap = self.clutter_map
+        if isinstance(cmap, dict):
+            cmap = ClutterMap.from_dict(cmap)
+        if not isinstance(cmap, ClutterMap):
+            raise ValueError(
+                f"clutter_map must be a ClutterMap (or its to_dict record), got "
+                f"{type(cmap).__name__}"
+            )
+        implied = {
+            "lambda_clutter": cmap.expected_count,
+            "clutter_area": cmap.area,
+            "clutter_center": cmap.center,
+        }
+        defaults = {f.name: f.default for f in dataclasses.fields(self)}
+        for name, val in implied.items():
+            given = getattr(self, name)
+            same = tuple(given) == val if name == "clutter_center" else given == val
+            if not same and given != defaults[name]:
+                raise ValueError(
+                    f"{name}: does not apply with a clutter_map, which fixes it ({val!r}); "
+                    "leave it out"
+                )
+            object.__setattr__(self, name, val)
+        object.__setattr__(self, "clutter_map", cmap)
 
     @property
     def model(self) -> TrackingModel:
@@ -132,6 +175,8 @@ class ScenarioConfig:
     @property
     def clutter_bounds(self) -> tuple[float, float, float, float]:
         """``(x_min, x_max, y_min, y_max)`` of the clutter square."""
+        if self.clutter_map is not None:
+            return self.clutter_map.extent
         h = 0.5 * math.sqrt(self.clutter_area)
         cx, cy = self.clutter_center
         return cx - h, cx + h, cy - h, cy + h
@@ -157,6 +202,11 @@ class ScenarioConfig:
         for f in dataclasses.fields(self):
             val = getattr(self, f.name)
             if default_cluster and f.name in CLUSTER_DEFAULTS:
+                continue
+            if f.name == "clutter_map":
+                # Left out without a map, so that older dictionaries and hashes are unchanged.
+                if val is not None:
+                    out[f.name] = val.to_dict()
                 continue
             out[f.name] = (
                 val.tolist()
@@ -260,7 +310,10 @@ def simulate(config: ScenarioConfig | None = None, seed: seeds.SeedLike = 0) -> 
         m_x = int(rng.poisson(meas.lambda_target))
         m_c = int(rng.poisson(meas.lambda_clutter))
         target = truth[k, :2] + rng.standard_normal((m_x, 2)) @ chol_r.T
-        clutter = np.column_stack([rng.uniform(x0, x1, m_c), rng.uniform(y0, y1, m_c)])
+        if config.clutter_map is None:
+            clutter = np.column_stack([rng.uniform(x0, x1, m_c), rng.uniform(y0, y1, m_c)])
+        else:
+            clutter = config.clutter_map.draw_points(rng, m_c)
         parts = [target, clutter]
         if cluster:
             crng = seeds.generator(base, seeds.CLUSTER, k)
@@ -293,7 +346,17 @@ def check_simulation(config: ScenarioConfig, write: str | None = None) -> None:
     """
     limits.check_memory("simulating", limits.simulation_needs(config, write))
     margin = _margin(config)
-    half = 0.5 * math.sqrt(config.clutter_area)
+    if config.clutter_map is not None:
+        x0, x1, y0, y1 = config.clutter_bounds
+        half = 0.5 * min(x1 - x0, y1 - y0)
+        if not margin < half:
+            raise ValueError(
+                f"meas_cov: {TRUTH_MARGIN_SDS:g} measurement sds ({margin:g}) leave no room for "
+                f"a trajectory inside the clutter map's extent (narrowest side {2 * half:g}); "
+                "use a larger map or shrink meas_cov"
+            )
+    else:
+        half = 0.5 * math.sqrt(config.clutter_area)
     if not margin < half:
         raise ValueError(
             f"meas_cov: {TRUTH_MARGIN_SDS:g} measurement sds ({margin:g}) leave no room for a "
