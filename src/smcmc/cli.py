@@ -33,6 +33,7 @@ import numpy as np
 
 import smcmc
 from smcmc import limits
+from smcmc.clutter_map import ClutterMap
 from smcmc.filters import all_options, declared_options, method, methods, warm_up
 from smcmc.filters.bootstrap import DEFAULT_N_PARTICLES
 from smcmc.io import FORMATS as SCAN_FORMATS
@@ -327,21 +328,61 @@ def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
             # The help shows the real default, read from ScenarioConfig so it cannot drift.
             help=f"{opt.help} (default: {_fmt(getattr(defaults, opt.field))})",
         )
+    group.add_argument(
+        "--clutter-map",
+        dest="clutter_map",
+        metavar="FILE",
+        default=None,
+        help="clutter intensity map (.npz with arrays intensity, extent; or .csv with a line "
+        "'# extent: xmin xmax ymin ymax' then grid rows, bottom row first): the clutter is drawn "
+        "from it and the tracker's likelihood uses it; it fixes --lambda-clutter, "
+        "--clutter-area and --clutter-center (default: uniform clutter)",
+    )
 
 
 def _scenario_given(args: argparse.Namespace) -> dict[str, Any]:
-    """The scenario options the user gave, as ScenarioConfig keyword arguments."""
-    return {
+    """The scenario options the user gave, as ScenarioConfig keyword arguments (the clutter
+    map read from its file)."""
+    given = {
         o.field: getattr(args, o.field)
         for o in SCENARIO_OPTIONS
         if getattr(args, o.field) is not None
     }
+    if getattr(args, "clutter_map", None) is not None:
+        given["clutter_map"] = _read_clutter_map(args.clutter_map)
+    return given
+
+
+def _read_clutter_map(path: str) -> ClutterMap:
+    try:
+        return ClutterMap.from_file(path)
+    except ValueError as exc:
+        raise ValueError(f"--clutter-map: {exc}") from None
+
+
+def _flag_of(field: str) -> str:
+    return {o.field: o.flag for o in SCENARIO_OPTIONS}.get(field, "--" + field.replace("_", "-"))
+
+
+def _scenario_config(given: dict[str, Any]) -> smcmc.ScenarioConfig:
+    """``ScenarioConfig(**given)``, an error about a field the map fixes naming its flag."""
+    try:
+        return smcmc.ScenarioConfig(**given)
+    except ValueError as exc:
+        msg = str(exc)
+        field = msg.split(":", 1)[0]
+        if "clutter_map" in given and "does not apply with a clutter_map" in msg:
+            raise ValueError(
+                f"{_flag_of(field)}: does not apply with --clutter-map, which fixes it"
+            ) from None
+        raise
 
 
 def _reject_given(args: argparse.Namespace, fields: Sequence[str], reason: str) -> None:
     flags = {o.field: o.flag for o in SCENARIO_OPTIONS} | {
         "prior_mean": "--prior-mean",
         "scenario_seed": "--scenario-seed",
+        "clutter_map": "--clutter-map",
         "truth": "--truth",
     }
     given = [flags.get(f, f) for f in fields if getattr(args, f, None) is not None]
@@ -382,7 +423,12 @@ def _run_simulate(args: argparse.Namespace) -> int:
         truth_format(truth_out, "--truth-out")
         if truth_out.resolve() == out.resolve():
             raise ValueError("--truth-out must differ from --out")
-    config = smcmc.ScenarioConfig(**_scenario_given(args))
+    config = _scenario_config(_scenario_given(args))
+    if config.clutter_map is not None and out.suffix.lower() == ".npz":
+        raise ValueError(
+            "--out: a scenario archive (.npz) holds the uniform clutter model only; with "
+            "--clutter-map write the scans to .csv or .parquet"
+        )
     check_output_path(out, "--out")
     if truth_out is not None:
         check_output_path(truth_out, "--truth-out")
@@ -567,7 +613,7 @@ def _track_input(args: argparse.Namespace) -> _TrackInput:
             args, ["truth"], "applies only with --scans; a simulated scenario has its own"
         )
         seed = 0 if args.scenario_seed is None else args.scenario_seed
-        scenario = smcmc.simulate(smcmc.ScenarioConfig(**given), seed)
+        scenario = smcmc.simulate(_scenario_config(given), seed)
         if args.prior_mean is not None:
             scenario = dataclasses.replace(scenario, prior_mean=args.prior_mean)
         return _TrackInput({"scenario": scenario}, scenario.scans, f"simulated, seed {seed}")
@@ -590,7 +636,7 @@ def _track_input(args: argparse.Namespace) -> _TrackInput:
         return _TrackInput(data, scenario.scans, str(path))
 
     # Building the config validates every option and names the one that is wrong.
-    config = smcmc.ScenarioConfig(**given)
+    config = _scenario_config(given)
     try:
         with _naming_file(path):
             scan_data = smcmc.read_scans(path, n_scans=given.get("n_steps"))
@@ -607,7 +653,23 @@ def _track_input(args: argparse.Namespace) -> _TrackInput:
         "times": scan_data.times,
         "truth": truth,
     }
+    if config.clutter_map is not None:
+        _check_map_covers(config.clutter_map, scan_data.scans, args.clutter_map)
     return _TrackInput(data, scan_data.scans, str(path))
+
+
+def _check_map_covers(cmap: ClutterMap, scans: Sequence[np.ndarray], path: str) -> None:
+    """The map must cover every point: it says nothing about the clutter elsewhere."""
+    for k, s in enumerate(scans):
+        inside = cmap.contains(s[:, 0], s[:, 1])
+        if not np.all(inside):
+            x, y = s[int(np.flatnonzero(~inside)[0])]
+            x0, x1, y0, y1 = cmap.extent
+            raise ValueError(
+                f"--clutter-map {path!r}: its extent x {x0:g}..{x1:g}, y {y0:g}..{y1:g} does "
+                f"not cover the scans: {int(np.sum(~inside))} point(s) of scan {k} lie outside, "
+                f"the first at ({x:g}, {y:g})"
+            )
 
 
 @contextlib.contextmanager
@@ -688,8 +750,10 @@ def _run_track(args: argparse.Namespace) -> int:
     iters = _iteration_options(args)
     _check_track_memory(inp, method_names, args, iters, plot=plot_path is not None)
     results = []
+    model = inp.data["scenario"].model if "scenario" in inp.data else inp.data["model"]
     for m in method_names:
-        warm_up(m, _method_options(m, args))
+        # With the model actually tracked: a clutter map's kernels are compiled apart.
+        warm_up(m, _method_options(m, args), measurement=model.measurement)
         with _progress(len(inp.scans), m, show) as tick:
             results.append(
                 smcmc.track(

@@ -75,7 +75,9 @@ class ScenarioConfig:
         :attr:`model` uses :class:`~smcmc.clutter_map.MappedClutterLikelihood`. The map fixes
         ``lambda_clutter``, ``clutter_area`` and ``clutter_center`` (its count, the area and
         centre of its extent): they are set to those values, and giving them other values than
-        their defaults is an error. ``None`` (default): uniform clutter.
+        their defaults is an error. Target (and cluster) points outside the map's extent are
+        dropped, as a sensor reports only inside its coverage. ``None`` (default): uniform
+        clutter.
 
     Notes
     -----
@@ -320,6 +322,12 @@ def simulate(config: ScenarioConfig | None = None, seed: seeds.SeedLike = 0) -> 
             m_b = int(crng.poisson(config.cluster_rate))
             white = crng.standard_normal((m_b, 2))
             parts.append(truth[k, :2] + shift + config.cluster_sd * (white @ chol_r.T))
+        if config.clutter_map is not None:
+            # The sensor reports only inside its map's extent (the likelihood is defined only
+            # there): target and cluster points beyond it are dropped, after every draw, so the
+            # streams are those of the scenario without the drop.
+            parts = [p[config.clutter_map.contains(p[:, 0], p[:, 1])] for p in parts]
+            m_x = parts[0].shape[0]
         n_all = sum(p.shape[0] for p in parts)
         points = np.concatenate(parts)[rng.permutation(n_all)]
         points.setflags(write=False)
