@@ -659,17 +659,16 @@ def _track_input(args: argparse.Namespace) -> _TrackInput:
 
 
 def _check_map_covers(cmap: ClutterMap, scans: Sequence[np.ndarray], path: str) -> None:
-    """The map must cover every point: it says nothing about the clutter elsewhere."""
+    """The map must cover every point: it says nothing about the clutter elsewhere. Checked
+    here, before any tracking, to name the flag and the scan."""
     for k, s in enumerate(scans):
-        inside = cmap.contains(s[:, 0], s[:, 1])
-        if not np.all(inside):
-            x, y = s[int(np.flatnonzero(~inside)[0])]
-            x0, x1, y0, y1 = cmap.extent
+        try:
+            cmap.evaluate(s[:, 0], s[:, 1])
+        except ValueError as exc:
+            reason = str(exc).removeprefix("clutter_map: ")
             raise ValueError(
-                f"--clutter-map {path!r}: its extent x {x0:g}..{x1:g}, y {y0:g}..{y1:g} does "
-                f"not cover the scans: {int(np.sum(~inside))} point(s) of scan {k} lie outside, "
-                f"the first at ({x:g}, {y:g})"
-            )
+                f"--clutter-map {path!r}: does not cover the scans: {reason} (scan {k})"
+            ) from None
 
 
 @contextlib.contextmanager
