@@ -277,6 +277,18 @@ def test_records_carry_c_and_log_c_aligned_with_the_points_and_packed_rows_carry
     assert km.precision(rec) == tuple(meas.precision.ravel()[[0, 1, 3]])
 
 
+def test_the_numpy_peer_reads_the_per_point_intensities(wide):
+    from smcmc.peers import scan_log_likelihood
+
+    meas, model = wide
+    z = np.random.default_rng(4).uniform(-11.0, 11.0, (400, 2))
+    rec = meas.scan_record(z[:, 0].copy(), z[:, 1].copy())
+    positions = np.array([[0.0, 0.0], [-5.0, 2.0], [7.0, -3.0]])
+    want = [model.log_likelihood(z, p) for p in positions]
+    # numpy's vectorised exp/log and pairwise sum against the kernels' sequential loop.
+    np.testing.assert_allclose(scan_log_likelihood(positions, z, rec), want, rtol=1e-12)
+
+
 def test_the_interface_has_both_models_registered():
     assert {lk.UniformClutter, kcm.MappedClutter} <= set(km.registered())
 

@@ -97,6 +97,10 @@ _METHOD_KEYS = ("method", "label", "options", "settings", "optional")
 # (nested list of numbers), "number|array", "str", "bool".
 _SCENARIO_KINDS: dict[str, str] = {}
 for _f in dataclasses.fields(ScenarioConfig):
+    if _f.name == "clutter_map":
+        # A clutter map is a grid, not a TOML value; studies keep to uniform clutter, and a
+        # study that names it is told the parameters it may set.
+        continue
     _d = _f.default if _f.default is not dataclasses.MISSING else _f.default_factory()  # type: ignore[misc]
     # A field whose default is None (cluster_angle) is a number when given: TOML has no null.
     _SCENARIO_KINDS[_f.name] = (
