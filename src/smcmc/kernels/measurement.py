@@ -53,8 +53,18 @@ FUNCTIONS = (
 def register(record: type, module: ModuleType) -> None:
     """Make ``module`` the implementation of the interface for records of class ``record``.
 
-    Raises ``TypeError`` naming the first function of :data:`FUNCTIONS` the module lacks.
+    Raises ``TypeError`` naming the first function of :data:`FUNCTIONS` the module lacks, or
+    when ``record`` is defined in ``__main__``: numba's cache index of every kernel compiled for
+    a record pickles its type, so the class must be importable by every later process (define
+    it in a package module, not in a script or a test file).
     """
+    if record.__module__ == "__main__":
+        # numba's on-disk cache index pickles the types a kernel was compiled for: a record of
+        # __main__ would be unpicklable in every other process that loads that index.
+        raise TypeError(
+            f"record: define {record.__name__} in an importable module, not in __main__ (the "
+            "kernels' on-disk cache stores its type)"
+        )
     missing = [name for name in FUNCTIONS if not hasattr(module, name)]
     if missing:
         raise TypeError(f"{module.__name__} does not implement {missing[0]}")
