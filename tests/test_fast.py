@@ -326,21 +326,19 @@ def one_scan():
 
 def _chains(problem, prev, kernel, zshift=0.0, n_chains=6, n_iter=3000, n_burn=500):
     """Posterior mean and sd of the position from independent chains on scan 1."""
+    from smcmc.kernels.moves import Chain
     from smcmc.kernels.screened import ScreenConfig, screened_scan
     from smcmc.kernels.smcmc import standard_scan
 
     meas = problem.model.measurement
-    a, chol_q, q_prec = problem.motion_matrices(1)
-    chol_prop = np.linalg.cholesky(0.01 * np.eye(4))
+    motion = problem.motion_matrices(1)
+    chain = Chain(n_iter, n_burn, np.linalg.cholesky(0.01 * np.eye(4)))
     zx, zy = problem.zx[1] + zshift, problem.zy[1]
     means, sds = [], []
     for c in range(n_chains):
         rng = np.random.default_rng(100 + c)
         if kernel == "standard":
-            kept = standard_scan(
-                prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, meas.kernel_record,
-                rng,
-            ).kept
+            kept = standard_scan(prev, zx, zy, motion, chain, meas.kernel_record, rng).kept
         else:
             cfg = ScreenConfig(
                 order=2, delayed=True, subsample=kernel == "fast", delta=0.1, gamma=1.2, p=2.0,
@@ -348,8 +346,8 @@ def _chains(problem, prev, kernel, zshift=0.0, n_chains=6, n_iter=3000, n_burn=5
                 cache=True, audit=False, guard=0.5,
             )
             kept = screened_scan(
-                prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, meas.kernel_record,
-                meas.third_derivative_bound, cfg, rng,
+                prev, zx, zy, motion, chain, meas.kernel_record, meas.third_derivative_bound,
+                cfg, rng,
             ).kept
         means.append(kept[:, :2].mean(axis=0))
         sds.append(kept[:, :2].std(axis=0))
@@ -483,14 +481,15 @@ def test_start_at_draws_the_velocity_given_the_position():
     from smcmc.kernels.moves import start_at
 
     model = smcmc.TrackingModel(smcmc.ConstantVelocity(dt=1.0, sigma_x=1.0))
-    a, chol_q, q_prec = _motion_matrices(model, 1.0)
+    motion = _motion_matrices(model, 1.0)
+    a, chol_q = motion.a, motion.chol_q
     prev = np.array([[0.0, 0.0, 1.0, -1.0]])
     e = np.array([1.5, -0.2])
     rng = np.random.default_rng(0)
     xp, x = np.empty(4), np.empty(4)
     draws = np.empty((20000, 4))
     for i in range(draws.shape[0]):
-        start_at(prev, a, chol_q, q_prec, e[0], e[1], rng, xp, x)
+        start_at(prev, motion, e[0], e[1], rng, xp, x)
         draws[i] = x
     q = chol_q @ chol_q.T
     m = a @ prev[0]

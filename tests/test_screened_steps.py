@@ -8,6 +8,7 @@ import pytest
 import smcmc
 from smcmc.kernels import screened as sc
 from smcmc.kernels.measurement import pack_points
+from smcmc.kernels.moves import Motion
 from smcmc.kernels.proxy import CACHED, expand, move_coefficients, proxy_sum
 from smcmc.kernels.subsample import GEN, Decision, subsample_work
 from smcmc.models import TrackingModel
@@ -71,7 +72,8 @@ def test_first_expansion_is_a_mode_of_the_posterior(scan):
     prev = truth + np.random.default_rng(0).normal(0, 0.3, (200, 4))
     eye = np.eye(4)
     sums = np.zeros(5)
-    first = sc.first_expansion(prev, eye, 0.1 * eye, packed, theta, 20, sums)
+    motion = Motion(eye, 0.1 * eye, 100.0 * eye)
+    first = sc.first_expansion(prev, motion, packed, theta, 20, sums)
     assert first.passes >= 1 and first.target > sc.GUARD_MIN_TARGET
     assert np.hypot(first.e0 - truth[0], first.e1 - truth[1]) < 1.0
 

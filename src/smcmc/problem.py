@@ -8,6 +8,7 @@ import numpy as np
 
 from smcmc import _validation as v
 from smcmc import seeds
+from smcmc.kernels.moves import Motion
 from smcmc.models import STATE_DIM, TrackingModel
 from smcmc.scenario import Scenario
 
@@ -36,18 +37,19 @@ class Problem:
     def n_points(self) -> np.ndarray:
         return np.array([z.shape[0] for z in self.zx], dtype=np.int64)
 
-    def motion_matrices(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``A``, ``chol(Q)`` and ``Q^{-1}`` of the interval before scan ``k`` (0-based)."""
+    def motion_matrices(self, k: int) -> Motion:
+        """The kernels' :class:`~smcmc.kernels.moves.Motion` record of the interval before scan
+        ``k`` (0-based): ``A``, ``chol(Q)`` and ``Q^{-1}``."""
         return _motion_matrices(self.model, float(self.dts[k]))
 
     def points(self, k: int) -> np.ndarray:
         return np.column_stack([self.zx[k], self.zy[k]])
 
 
-def _motion_matrices(model: TrackingModel, dt: float):
+def _motion_matrices(model: TrackingModel, dt: float) -> Motion:
     a = model.motion.transition_matrix(dt)
     q = model.motion.noise_covariance(dt)
-    return a, np.linalg.cholesky(q), np.linalg.inv(q)
+    return Motion(a, np.linalg.cholesky(q), np.linalg.inv(q))
 
 
 def make_problem(scenario, scans, model, prior_mean, prior_cov, truth, times) -> Problem:

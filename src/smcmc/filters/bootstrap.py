@@ -31,14 +31,8 @@ def _run_bootstrap(problem: Problem, base, n_iter: int, n_burn: int, opts: dict,
     evaluations = 0
     prev = initial_particles(problem, base, n)
     for k in range(t):
-        a, chol_q, _ = problem.motion_matrices(k)
         res = bootstrap_scan(
-            prev,
-            problem.zx[k],
-            problem.zy[k],
-            a,
-            chol_q,
-            problem.records[k],
+            prev, problem.zx[k], problem.zy[k], problem.motion_matrices(k), problem.records[k],
             seeds.generator(base, seeds.SCAN, k),
         )
         prev, est[k], covs[k], ess[k] = res.resampled, res.mean, res.cov, res.ess

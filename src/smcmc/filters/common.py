@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from smcmc import seeds
+from smcmc.kernels.moves import Chain
 from smcmc.models import STATE_DIM
 from smcmc.options import Option
 from smcmc.problem import Problem, initial_particles
@@ -34,7 +35,8 @@ def _sample_moments(kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _chain(problem: Problem, base, n_keep: int, scan: Callable, tick) -> tuple:
     """The outer loop of Algorithm 1, shared by the MCMC runners.
 
-    ``scan(k, prev, a, chol_q, q_prec, rng)`` runs scan ``k`` from the particles ``prev`` and
+    ``scan(k, prev, motion, rng)`` runs scan ``k`` from the particles ``prev`` with the
+    interval's :class:`~smcmc.kernels.moves.Motion` and
     returns a kernel's result record (a NamedTuple with a ``kept`` field); the kept samples
     become the next scan's particles. Returns the particles, the estimates, the covariances and
     a dict of every other field stacked over the scans (``(T, ...)`` arrays), by field name.
@@ -46,8 +48,7 @@ def _chain(problem: Problem, base, n_keep: int, scan: Callable, tick) -> tuple:
     outs = []
     prev = initial_particles(problem, base, n_keep)
     for k in range(t):
-        a, chol_q, q_prec = problem.motion_matrices(k)
-        res = scan(k, prev, a, chol_q, q_prec, seeds.generator(base, seeds.SCAN, k))
+        res = scan(k, prev, problem.motion_matrices(k), seeds.generator(base, seeds.SCAN, k))
         particles[k] = prev = res.kept
         est[k], covs[k] = _sample_moments(res.kept)
         outs.append(res)
@@ -55,6 +56,12 @@ def _chain(problem: Problem, base, n_keep: int, scan: Callable, tick) -> tuple:
     names = [f for f in outs[0]._fields if f != "kept"]
     counters = {f: np.stack([np.asarray(getattr(o, f)) for o in outs]) for f in names}
     return particles, est, covs, counters
+
+
+def chain_settings(n_iter: int, n_burn: int, opts: dict) -> Chain:
+    """The kernels' :class:`~smcmc.kernels.moves.Chain` record: ``N``, ``N_burn`` and
+    ``chol(Sigma_q)`` of the refinement proposal (option ``proposal_cov``)."""
+    return Chain(n_iter, n_burn, np.linalg.cholesky(opts["proposal_cov"]))
 
 
 def _acceptance(accepted: np.ndarray, n_iter: int) -> dict[str, float]:

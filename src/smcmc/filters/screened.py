@@ -8,7 +8,13 @@ from typing import Any
 
 import numpy as np
 
-from smcmc.filters.common import _acceptance, _audit_summary, _chain, subsample_diagnostics
+from smcmc.filters.common import (
+    _acceptance,
+    _audit_summary,
+    _chain,
+    chain_settings,
+    subsample_diagnostics,
+)
 from smcmc.kernels.screened import (
     GUARD_BIMODAL,
     GUARD_FEW_POINTS,
@@ -58,12 +64,11 @@ def _run_screened(
 ) -> dict:
     meas = problem.model.measurement
     bound = meas.third_derivative_bound if cfg.order == 2 else meas.hessian_bound
-    chol_prop = np.linalg.cholesky(opts["proposal_cov"])
+    chain = chain_settings(n_iter, n_burn, opts)
 
-    def scan(k, prev, a, chol_q, q_prec, rng):
+    def scan(k, prev, motion, rng):
         return screened_scan(
-            prev, problem.zx[k], problem.zy[k], a, chol_q, q_prec, chol_prop, n_iter, n_burn,
-            problem.records[k], bound, cfg, rng,
+            prev, problem.zx[k], problem.zy[k], motion, chain, problem.records[k], bound, cfg, rng
         )
 
     particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import numpy as np
-
-from smcmc.filters.common import PROPOSAL_COV, _acceptance, _chain
+from smcmc.filters.common import PROPOSAL_COV, _acceptance, _chain, chain_settings
 from smcmc.filters.registry import register
 from smcmc.kernels.smcmc import standard_scan
 from smcmc.problem import Problem
@@ -15,12 +13,11 @@ from smcmc.problem import Problem
     summary="sequential MCMC on the full data (Algorithm 1), current terms cached",
 )
 def _run_standard(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
-    chol_prop = np.linalg.cholesky(opts["proposal_cov"])
+    chain = chain_settings(n_iter, n_burn, opts)
 
-    def scan(k, prev, a, chol_q, q_prec, rng):
+    def scan(k, prev, motion, rng):
         return standard_scan(
-            prev, problem.zx[k], problem.zy[k], a, chol_q, q_prec, chol_prop, n_iter, n_burn,
-            problem.records[k], rng,
+            prev, problem.zx[k], problem.zy[k], motion, chain, problem.records[k], rng
         )
 
     particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)

@@ -16,6 +16,7 @@ from smcmc.filters.common import (
     _acceptance,
     _audit_summary,
     _chain,
+    chain_settings,
     subsample_diagnostics,
 )
 from smcmc.filters.registry import register
@@ -118,17 +119,16 @@ def _run_paper(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tic
     meas = problem.model.measurement
     lo, hi = meas.term_bounds
     span = hi - lo  # infinite without clutter: the data-free bound then never stops early
-    chol_prop = np.linalg.cholesky(opts["proposal_cov"])
+    chain = chain_settings(n_iter, n_burn, opts)
     cfg = PaperConfig(
         hess_bound=meas.hessian_bound, span=span, delta=opts["delta"], gamma=opts["gamma"],
         p=opts["p"], bound_mode=BOUND_MODES[opts["bound"]], cache=opts["cache"],
         audit=opts["audit"],
     )
 
-    def scan(k, prev, a, chol_q, q_prec, rng):
+    def scan(k, prev, motion, rng):
         return subsampled_scan(
-            prev, problem.zx[k], problem.zy[k], a, chol_q, q_prec, chol_prop, n_iter, n_burn,
-            problem.records[k], cfg, rng,
+            prev, problem.zx[k], problem.zy[k], motion, chain, problem.records[k], cfg, rng
         )
 
     particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)

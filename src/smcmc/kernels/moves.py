@@ -9,8 +9,47 @@ The kernels work with ``M_k psi`` (no division, and defined for ``M_k = 0``).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
+
+
+class Motion(NamedTuple):
+    """The transition of one interval, ``x_k = A x_{k-1} + v``, ``v ~ N(0, Q)``, as the kernels
+    use it (built by :meth:`smcmc.problem.Problem.motion_matrices`).
+
+    Attributes
+    ----------
+    a : (4, 4) float64
+        ``A``, the near-constant-velocity transition matrix.
+    chol_q : (4, 4) float64
+        ``chol(Q)``, lower triangular: draws of the joint proposal ``q_1``.
+    q_prec : (4, 4) float64
+        ``Q^{-1}``: the prior terms of the refinement's threshold ``psi_2``.
+    """
+
+    a: np.ndarray
+    chol_q: np.ndarray
+    q_prec: np.ndarray
+
+
+class Chain(NamedTuple):
+    """The MH chain of one scan (paper, Algorithm 1): its length and refinement proposal.
+
+    Attributes
+    ----------
+    n_iter : int
+        ``N``, the MH iterations per scan (each a joint draw and a refinement).
+    n_burn : int
+        ``N_burn``; the last ``N - N_burn`` states are kept.
+    chol_prop : (4, 4) float64
+        ``chol(Sigma_q)`` of the refinement random walk ``q_2``.
+    """
+
+    n_iter: int
+    n_burn: int
+    chol_prop: np.ndarray
 
 
 @njit(inline="always")
@@ -44,20 +83,15 @@ def half_mahalanobis(x: np.ndarray, mean: np.ndarray, prec: np.ndarray) -> float
 
 @njit(inline="always")
 def joint_draw(
-    prev: np.ndarray,
-    a: np.ndarray,
-    chol_q: np.ndarray,
-    rng,
-    xprev_out: np.ndarray,
-    x_out: np.ndarray,
+    prev: np.ndarray, motion: Motion, rng, xprev_out: np.ndarray, x_out: np.ndarray,
     work: np.ndarray,
 ) -> None:
     """Draw ``(x_k*, x_{k-1}*)`` from ``q_1``: a uniform stored particle, then the transition."""
     j = rng.integers(0, prev.shape[0])
     for r in range(4):
         xprev_out[r] = prev[j, r]
-    predict(a, xprev_out, work)
-    affine_noise(work, chol_q, rng, x_out)
+    predict(motion.a, xprev_out, work)
+    affine_noise(work, motion.chol_q, rng, x_out)
 
 
 @njit(inline="always")
@@ -70,24 +104,24 @@ def refine_threshold(
 
 @njit(inline="always")
 def propose(
-    move: int, prev: np.ndarray, a: np.ndarray, chol_q: np.ndarray, chol_prop: np.ndarray,
-    q_prec: np.ndarray, x: np.ndarray, xprev: np.ndarray, rng, xprev_s: np.ndarray,
-    xs: np.ndarray, pred: np.ndarray, work: np.ndarray,
+    move: int, prev: np.ndarray, motion: Motion, chol_prop: np.ndarray, x: np.ndarray,
+    xprev: np.ndarray, rng, xprev_s: np.ndarray, xs: np.ndarray, pred: np.ndarray,
+    work: np.ndarray,
 ) -> float:
     """Draw move ``move``'s proposal into ``xs`` (0: joint draw, also ``xprev_s``; 1:
     refinement of ``x``) and return its threshold ``M_k psi``."""
     if move == 0:
-        joint_draw(prev, a, chol_q, rng, xprev_s, xs, work)
+        joint_draw(prev, motion, rng, xprev_s, xs, work)
         return np.log(rng.random())
-    predict(a, xprev, pred)
+    predict(motion.a, xprev, pred)
     affine_noise(x, chol_prop, rng, xs)
-    return refine_threshold(x, xs, pred, q_prec, np.log(rng.random()))
+    return refine_threshold(x, xs, pred, motion.q_prec, np.log(rng.random()))
 
 
 @njit(cache=True)
 def start_at(
-    prev: np.ndarray, a: np.ndarray, chol_q: np.ndarray, q_prec: np.ndarray, e0: float,
-    e1: float, rng, xprev_out: np.ndarray, x_out: np.ndarray,
+    prev: np.ndarray, motion: Motion, e0: float, e1: float, rng, xprev_out: np.ndarray,
+    x_out: np.ndarray,
 ) -> None:
     """A chain start with position ``e``: ``(x_{k-1}, velocity)`` drawn given the position.
 
@@ -98,6 +132,7 @@ def start_at(
     misses ``e`` by the predictive's spread, and with a sharp posterior the joint draws that
     would replace it are almost never accepted, so the velocity stays biased all scan.
     """
+    a, chol_q, q_prec = motion.a, motion.chol_q, motion.q_prec
     n = prev.shape[0]
     q00 = chol_q[0, 0] ** 2 + chol_q[0, 1] ** 2 + chol_q[0, 2] ** 2 + chol_q[0, 3] ** 2
     q01 = (chol_q[0, 0] * chol_q[1, 0] + chol_q[0, 1] * chol_q[1, 1]

@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 from smcmc.kernels.measurement import loglik_sum
-from smcmc.kernels.moves import affine_noise, predict
+from smcmc.kernels.moves import Motion, affine_noise, predict
 
 
 class BootstrapScan(NamedTuple):
@@ -36,21 +36,22 @@ class BootstrapScan(NamedTuple):
 
 
 @njit(cache=True)
-def bootstrap_scan(
-    prev: np.ndarray,
-    zx: np.ndarray,
-    zy: np.ndarray,
-    a: np.ndarray,
-    chol_q: np.ndarray,
-    rec,
-    rng,
-):
+def bootstrap_scan(prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motion, rec, rng):
     """Propagate, weight by the full likelihood, estimate, and resample systematically.
+
+    Parameters
+    ----------
+    prev : (N, 4) equally weighted particles of ``x_{k-1}``.
+    zx, zy : (M_k,) the scan's points.
+    motion : :class:`~smcmc.kernels.moves.Motion` of the interval (``A`` and ``chol(Q)``).
+    rec : the scan's measurement-model record (:mod:`smcmc.kernels.measurement`).
+    rng : numpy ``Generator``.
 
     Returns
     -------
     BootstrapScan
     """
+    a, chol_q = motion.a, motion.chol_q
     n = prev.shape[0]
     parts = np.empty((n, 4))
     logw = np.empty(n)

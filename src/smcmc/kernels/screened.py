@@ -63,7 +63,7 @@ from numba import njit
 
 from smcmc.kernels.measurement import loglik_sum, pack_points, precision, row_log_term
 from smcmc.kernels.mode import find_mode, predictive_moments
-from smcmc.kernels.moves import joint_draw, propose, start_at
+from smcmc.kernels.moves import Chain, Motion, joint_draw, propose, start_at
 from smcmc.kernels.proxy import (
     CACHED,
     expand,
@@ -253,14 +253,13 @@ class FirstExpansion(NamedTuple):
 
 @njit(cache=True)
 def first_expansion(
-    prev: np.ndarray, a: np.ndarray, chol_q: np.ndarray, pts: np.ndarray, rec,
-    newton: int, sums: np.ndarray,
+    prev: np.ndarray, motion: Motion, pts: np.ndarray, rec, newton: int, sums: np.ndarray,
 ) -> FirstExpansion:
     """Expand at the mode of the position posterior under the Gaussian predictive of ``prev``
     (first-expansion step, :func:`~smcmc.kernels.mode.find_mode`); ``sums`` receives the
     surrogate's coefficient sums at ``e``. Needs at least one point."""
     pred_moments = np.empty(5)
-    predictive_moments(prev, a, chol_q, pred_moments)
+    predictive_moments(prev, motion.a, motion.chol_q, pred_moments)
     mode = np.empty(8)
     n_passes = find_mode(rec, pts, pred_moments, newton, MODE_TOL, sums, mode)
     return FirstExpansion(mode[0], mode[1], n_passes, mode[6], mode[7])
@@ -399,15 +398,14 @@ def commit_cache(
 
 @njit(cache=True)
 def screened_scan(
-    prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, a: np.ndarray, chol_q: np.ndarray,
-    q_prec: np.ndarray, chol_prop: np.ndarray, n_iter: int, n_burn: int, rec,
+    prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motion, chain: Chain, rec,
     bound: float, cfg: ScreenConfig, rng,
 ):
     """Run the ``N = n_iter`` iterations of one scan (module docstring).
 
     Parameters
     ----------
-    prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, rec, rng :
+    prev, zx, zy, motion, chain, rec, rng :
         as :func:`smcmc.kernels.smcmc.standard_scan`.
     bound : ``Y`` for first-order proxies, ``T`` for second-order ones
         (:func:`smcmc.kernels.proxy.residual_range`).
@@ -417,6 +415,7 @@ def screened_scan(
     -------
     ScreenedScan
     """
+    n_iter, n_burn, chol_prop = chain.n_iter, chain.n_burn, chain.chol_prop
     m = zx.shape[0]
     kept = np.empty((n_iter - n_burn, 4))
     accepted = np.zeros(2, dtype=np.int64)
@@ -461,7 +460,7 @@ def screened_scan(
     screen = cfg.delayed
     guard_state = 0
     if m > 0:
-        first = first_expansion(prev, a, chol_q, pts, rec, cfg.newton, sums)
+        first = first_expansion(prev, motion, pts, rec, cfg.newton, sums)
         expansion_evaluations += m * first.passes
         expansions += first.passes
         e0, e1 = first.e0, first.e1
@@ -474,9 +473,9 @@ def screened_scan(
         # Start at the expansion point: where the surrogate is lighter-tailed than the
         # likelihood, delayed acceptance from a far start stalls (the second stage rejects
         # every move towards the mode), although its stationary law is exact.
-        start_at(prev, a, chol_q, q_prec, e0, e1, rng, xprev, x)
+        start_at(prev, motion, e0, e1, rng, xprev, x)
     else:
-        joint_draw(prev, a, chol_q, rng, xprev, x, work)
+        joint_draw(prev, motion, rng, xprev, x, work)
     cur = 0.0
     if exact_stage2:
         cur = loglik_sum(rec, zx, zy, x[0], x[1])
@@ -497,7 +496,7 @@ def screened_scan(
             split, drawn, stages = False, 0, 0
         for move in range(2):
             threshold = propose(
-                move, prev, a, chol_q, chol_prop, q_prec, x, xprev, rng, xprev_s, xs, pred, work
+                move, prev, motion, chol_prop, x, xprev, rng, xprev_s, xs, pred, work
             )
             prop = 0.0
             if m == 0:

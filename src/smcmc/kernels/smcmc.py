@@ -8,7 +8,15 @@ import numpy as np
 from numba import njit
 
 from smcmc.kernels.measurement import loglik_sum
-from smcmc.kernels.moves import affine_noise, joint_draw, predict, propose, refine_threshold
+from smcmc.kernels.moves import (
+    Chain,
+    Motion,
+    affine_noise,
+    joint_draw,
+    predict,
+    propose,
+    refine_threshold,
+)
 from smcmc.kernels.subsample import (
     GEN,
     Decision,
@@ -102,17 +110,7 @@ class SubsampledScan(NamedTuple):
 
 @njit(cache=True)
 def standard_scan(
-    prev: np.ndarray,
-    zx: np.ndarray,
-    zy: np.ndarray,
-    a: np.ndarray,
-    chol_q: np.ndarray,
-    q_prec: np.ndarray,
-    chol_prop: np.ndarray,
-    n_iter: int,
-    n_burn: int,
-    rec,
-    rng,
+    prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motion, chain: Chain, rec, rng,
 ):
     """Run the ``N = n_iter`` MH iterations of one scan on the full data.
 
@@ -120,9 +118,9 @@ def standard_scan(
     ----------
     prev : (N_p, 4) particles of ``x_{k-1}`` (unweighted).
     zx, zy : (M_k,) coordinates of the scan's points.
-    a, chol_q, q_prec : ``A``, ``chol(Q)`` and ``Q^{-1}`` of this interval.
-    chol_prop : ``chol(Sigma_q)`` of the refinement random walk.
-    n_iter, n_burn : ``N`` and ``N_burn``; ``N - N_burn`` samples are kept.
+    motion : :class:`~smcmc.kernels.moves.Motion`, the transition of this interval.
+    chain : :class:`~smcmc.kernels.moves.Chain`: ``N``, ``N_burn`` (``N - N_burn`` samples
+        are kept) and the refinement's ``chol(Sigma_q)``.
     rec : the scan's measurement-model record (:mod:`smcmc.kernels.measurement`).
     rng : numpy ``Generator``.
 
@@ -135,6 +133,8 @@ def standard_scan(
     The chain starts from a joint draw taken as accepted. The current state's log-likelihood is
     cached, so each MH move evaluates exactly ``M_k`` terms: ``M_k (2N + 1)`` per scan.
     """
+    a, q_prec = motion.a, motion.q_prec
+    n_iter, n_burn, chol_prop = chain.n_iter, chain.n_burn, chain.chol_prop
     m = zx.shape[0]
     kept = np.empty((n_iter - n_burn, 4))
     accepted = np.zeros(2, dtype=np.int64)
@@ -144,11 +144,11 @@ def standard_scan(
     xs = np.empty(4)
     pred = np.empty(4)
     work = np.empty(4)
-    joint_draw(prev, a, chol_q, rng, xprev, x, work)
+    joint_draw(prev, motion, rng, xprev, x, work)
     cur = loglik_sum(rec, zx, zy, x[0], x[1])
     evaluations = m
     for it in range(n_iter):
-        joint_draw(prev, a, chol_q, rng, xprev_s, xs, work)
+        joint_draw(prev, motion, rng, xprev_s, xs, work)
         prop = loglik_sum(rec, zx, zy, xs[0], xs[1])
         evaluations += m
         if prop - cur > np.log(rng.random()):
@@ -172,8 +172,7 @@ def standard_scan(
 
 @njit(cache=True)
 def subsampled_scan(
-    prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, a: np.ndarray, chol_q: np.ndarray,
-    q_prec: np.ndarray, chol_prop: np.ndarray, n_iter: int, n_burn: int, rec,
+    prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motion, chain: Chain, rec,
     cfg: PaperConfig, rng,
 ):
     """Run the ``N = n_iter`` iterations of one scan with adaptive subsampling (Algorithm 2).
@@ -185,7 +184,7 @@ def subsampled_scan(
 
     Parameters
     ----------
-    prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, rec, rng :
+    prev, zx, zy, motion, chain, rec, rng :
         as :func:`standard_scan`.
     cfg : :class:`PaperConfig`.
 
@@ -195,6 +194,7 @@ def subsampled_scan(
     """
     hess_bound, span, bound_mode = cfg.hess_bound, cfg.span, cfg.bound_mode
     delta, gamma, p, use_cache, audit = cfg.delta, cfg.gamma, cfg.p, cfg.cache, cfg.audit
+    n_iter, n_burn, chol_prop = chain.n_iter, chain.n_burn, chain.chol_prop
     m = zx.shape[0]
     kept = np.empty((n_iter - n_burn, 4))
     accepted = np.zeros(2, dtype=np.int64)
@@ -216,11 +216,11 @@ def subsampled_scan(
     pred = np.empty(4)
     work = np.empty(4)
 
-    predict(a, prev.sum(axis=0) / prev.shape[0], pred)
+    predict(motion.a, prev.sum(axis=0) / prev.shape[0], pred)
     e0, e1 = pred[0], pred[1]
     expansion_gradients(rec, zx, zy, e0, e1, gx, gy, gstat)
     gradient_evaluations += m
-    joint_draw(prev, a, chol_q, rng, xprev, x, work)
+    joint_draw(prev, motion, rng, xprev, x, work)
     for it in range(n_iter):
         if it == n_burn and n_burn > 0:
             e0, e1 = x[0], x[1]
@@ -228,7 +228,7 @@ def subsampled_scan(
             gradient_evaluations += m
         for move in range(2):
             threshold = propose(
-                move, prev, a, chol_q, chol_prop, q_prec, x, xprev, rng, xprev_s, xs, pred, work
+                move, prev, motion, chol_prop, x, xprev, rng, xprev_s, xs, pred, work
             )
             if m == 0:
                 # No data: the likelihood ratio is 1 and the decision is the prior's.
