@@ -326,13 +326,15 @@ def one_scan():
 
 def _chains(problem, prev, kernel, zshift=0.0, n_chains=6, n_iter=3000, n_burn=500):
     """Posterior mean and sd of the position from independent chains on scan 1."""
-    from smcmc.kernels.moves import Chain
+    from smcmc.kernels.moves import Chain, default_moves
     from smcmc.kernels.screened import ScreenConfig, screened_scan
     from smcmc.kernels.smcmc import standard_scan
+    from smcmc.problem import target_blocks
 
     meas = problem.model.measurement
     motion = problem.motion_matrices(1)
-    chain = Chain(n_iter, n_burn, np.linalg.cholesky(0.01 * np.eye(4)))
+    chain = Chain(n_iter, n_burn, np.linalg.cholesky(0.01 * np.eye(4)), default_moves(1))
+    prev = target_blocks(prev)
     zx, zy = problem.zx[1] + zshift, problem.zy[1]
     means, sds = [], []
     for c in range(n_chains):
@@ -349,8 +351,8 @@ def _chains(problem, prev, kernel, zshift=0.0, n_chains=6, n_iter=3000, n_burn=5
                 prev, zx, zy, motion, chain, meas.kernel_record, meas.third_derivative_bound,
                 cfg, rng,
             ).kept
-        means.append(kept[:, :2].mean(axis=0))
-        sds.append(kept[:, :2].std(axis=0))
+        means.append(kept[:, 0, :2].mean(axis=0))
+        sds.append(kept[:, 0, :2].std(axis=0))
     return np.array(means), np.array(sds)
 
 
@@ -483,16 +485,16 @@ def test_start_at_draws_the_velocity_given_the_position():
     model = smcmc.TrackingModel(smcmc.ConstantVelocity(dt=1.0, sigma_x=1.0))
     motion = _motion_matrices(model, 1.0)
     a, chol_q = motion.a, motion.chol_q
-    prev = np.array([[0.0, 0.0, 1.0, -1.0]])
+    prev = np.array([[[0.0, 0.0, 1.0, -1.0]]])
     e = np.array([1.5, -0.2])
     rng = np.random.default_rng(0)
-    xp, x = np.empty(4), np.empty(4)
+    xp, x = np.empty((1, 4)), np.empty((1, 4))
     draws = np.empty((20000, 4))
     for i in range(draws.shape[0]):
-        start_at(prev, motion, e[0], e[1], rng, xp, x)
-        draws[i] = x
+        start_at(prev, motion, e[None, :], rng, xp, x)
+        draws[i] = x[0]
     q = chol_q @ chol_q.T
-    m = a @ prev[0]
+    m = a @ prev[0, 0]
     gain = q[2:, :2] @ np.linalg.inv(q[:2, :2])
     mean = m[2:] + gain @ (e - m[:2])
     cov = q[2:, 2:] - gain @ q[:2, 2:]

@@ -17,7 +17,9 @@ import pytest
 from smcmc import ConstantVelocity, PoissonClutterLikelihood, TrackingModel
 from smcmc.kernels.measurement import pack_points
 from smcmc.kernels.mode import find_mode, predictive_moments
+from smcmc.kernels.moves import Motion
 from smcmc.kernels.proxy import GX, HYY
+from smcmc.problem import OBSERVATION
 
 #: Rates of the synthetic scans: 50 target points, 500 clutter points over a 40 x 40 square
 #: (``a / c = 50 / (2 pi sqrt|Sigma|) / 0.3125``: a target point well above the clutter floor).
@@ -270,7 +272,8 @@ def test_predictive_moments_match_numpy():
     a, q = motion.transition_matrix(), motion.noise_covariance()
     prev = rng.multivariate_normal([1.0, -2.0, 0.5, 1.0], np.diag([1.0, 2.0, 0.1, 0.3]), 400)
     out = np.empty(5)
-    predictive_moments(prev, a, np.linalg.cholesky(q), out)
+    interval = Motion(a, np.linalg.cholesky(q), np.linalg.inv(q), OBSERVATION)
+    predictive_moments(prev[:, None, :], interval, 0, out)
     # The moments of A x + v, v ~ N(0, Q) independent of the particles: mean A xbar, covariance
     # A S A^T + Q with S the particles' sample covariance (ddof 1). Rounding only: 1e-12.
     pushed = prev @ a.T

@@ -12,6 +12,7 @@ from smcmc.kernels.moves import Motion
 from smcmc.kernels.proxy import CACHED, expand, move_coefficients, proxy_sum
 from smcmc.kernels.subsample import GEN, Decision, subsample_work
 from smcmc.models import TrackingModel
+from smcmc.problem import OBSERVATION
 
 
 @pytest.fixture(scope="module")
@@ -69,10 +70,10 @@ def test_first_expansion_is_a_mode_of_the_posterior(scan):
     model, pts, truth = scan
     theta = model.measurement.kernel_record
     packed = pack_points(theta, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]))
-    prev = truth + np.random.default_rng(0).normal(0, 0.3, (200, 4))
+    prev = truth + np.random.default_rng(0).normal(0, 0.3, (200, 1, 4))
     eye = np.eye(4)
     sums = np.zeros(5)
-    motion = Motion(eye, 0.1 * eye, 100.0 * eye)
+    motion = Motion(eye, 0.1 * eye, 100.0 * eye, OBSERVATION)
     first = sc.first_expansion(prev, motion, packed, theta, 20, sums)
     assert first.passes >= 1 and first.target > sc.GUARD_MIN_TARGET
     assert np.hypot(first.e0 - truth[0], first.e1 - truth[1]) < 1.0

@@ -39,17 +39,22 @@ class Problem:
 
     def motion_matrices(self, k: int) -> Motion:
         """The kernels' :class:`~smcmc.kernels.moves.Motion` record of the interval before scan
-        ``k`` (0-based): ``A``, ``chol(Q)`` and ``Q^{-1}``."""
+        ``k`` (0-based): ``A``, ``chol(Q)``, ``Q^{-1}`` and the observation matrix ``H``."""
         return _motion_matrices(self.model, float(self.dts[k]))
 
     def points(self, k: int) -> np.ndarray:
         return np.column_stack([self.zx[k], self.zy[k]])
 
 
+#: ``H = [I 0]``: a target block ``[x, y, v_x, v_y]`` is seen at its position.
+OBSERVATION = np.eye(2, STATE_DIM)
+OBSERVATION.setflags(write=False)
+
+
 def _motion_matrices(model: TrackingModel, dt: float) -> Motion:
     a = model.motion.transition_matrix(dt)
     q = model.motion.noise_covariance(dt)
-    return Motion(a, np.linalg.cholesky(q), np.linalg.inv(q))
+    return Motion(a, np.linalg.cholesky(q), np.linalg.inv(q), OBSERVATION)
 
 
 def make_problem(scenario, scans, model, prior_mean, prior_cov, truth, times) -> Problem:
@@ -119,7 +124,13 @@ def make_problem(scenario, scans, model, prior_mean, prior_cov, truth, times) ->
 
 
 def initial_particles(problem: Problem, base: np.random.SeedSequence, n: int) -> np.ndarray:
-    """``n`` draws from the prior of ``x_0``, on their own seed stream."""
+    """``n`` draws from the prior of ``x_0``, on their own seed stream: ``(n, 4)``, one target
+    (:func:`target_blocks` gives the kernels' layout)."""
     rng = seeds.generator(base, seeds.INIT)
     return rng.multivariate_normal(problem.prior_mean, problem.prior_cov, size=n, method="cholesky")
 
+
+
+def target_blocks(particles: np.ndarray) -> np.ndarray:
+    """The kernels' layout of one target's particles: ``(n, 4)`` as an ``(n, 1, 4)`` view."""
+    return particles.reshape(particles.shape[0], 1, STATE_DIM)

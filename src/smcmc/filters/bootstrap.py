@@ -9,7 +9,7 @@ from smcmc.filters.registry import register
 from smcmc.kernels.pf import bootstrap_scan
 from smcmc.models import STATE_DIM
 from smcmc.options import Option
-from smcmc.problem import Problem, initial_particles
+from smcmc.problem import Problem, initial_particles, target_blocks
 
 #: Default particle count of the bootstrap filter.
 DEFAULT_N_PARTICLES = 500
@@ -29,14 +29,15 @@ def _run_bootstrap(problem: Problem, base, n_iter: int, n_burn: int, opts: dict,
     covs = np.empty((t, STATE_DIM, STATE_DIM))
     ess = np.empty(t)
     evaluations = 0
-    prev = initial_particles(problem, base, n)
+    prev = target_blocks(initial_particles(problem, base, n))
     for k in range(t):
         res = bootstrap_scan(
             prev, problem.zx[k], problem.zy[k], problem.motion_matrices(k), problem.records[k],
             seeds.generator(base, seeds.SCAN, k),
         )
-        prev, est[k], covs[k], ess[k] = res.resampled, res.mean, res.cov, res.ess
-        particles[k] = prev
+        prev, covs[k], ess[k] = res.resampled, res.cov, res.ess
+        est[k] = res.mean.reshape(STATE_DIM)  # one target block
+        particles[k] = prev.reshape(n, STATE_DIM)
         evaluations += res.evaluations
         tick(k + 1)
     return {

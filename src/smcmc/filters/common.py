@@ -9,10 +9,10 @@ from typing import Any
 import numpy as np
 
 from smcmc import seeds
-from smcmc.kernels.moves import Chain
+from smcmc.kernels.moves import Chain, default_moves
 from smcmc.models import STATE_DIM
 from smcmc.options import Option
-from smcmc.problem import Problem, initial_particles
+from smcmc.problem import Problem, initial_particles, target_blocks
 
 #: Default refinement random-walk covariance, ``Sigma_q = 0.01 I`` (paper, Section "Parameters").
 DEFAULT_PROPOSAL_VAR = 0.01
@@ -35,10 +35,11 @@ def _sample_moments(kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _chain(problem: Problem, base, n_keep: int, scan: Callable, tick) -> tuple:
     """The outer loop of Algorithm 1, shared by the MCMC runners.
 
-    ``scan(k, prev, motion, rng)`` runs scan ``k`` from the particles ``prev`` with the
-    interval's :class:`~smcmc.kernels.moves.Motion` and
-    returns a kernel's result record (a NamedTuple with a ``kept`` field); the kept samples
-    become the next scan's particles. Returns the particles, the estimates, the covariances and
+    ``scan(k, prev, motion, rng)`` runs scan ``k`` from the particles ``prev`` (the kernels'
+    layout, ``(n, 1, 4)``: one target block) with the interval's
+    :class:`~smcmc.kernels.moves.Motion` and returns a kernel's result record (a NamedTuple
+    with a ``kept`` field); the kept samples become the next scan's particles, and their
+    ``(n, 4)`` view the public ones. Returns the particles, the estimates, the covariances and
     a dict of every other field stacked over the scans (``(T, ...)`` arrays), by field name.
     """
     t = problem.n_steps
@@ -46,11 +47,12 @@ def _chain(problem: Problem, base, n_keep: int, scan: Callable, tick) -> tuple:
     est = np.empty((t, STATE_DIM))
     covs = np.empty((t, STATE_DIM, STATE_DIM))
     outs = []
-    prev = initial_particles(problem, base, n_keep)
+    prev = target_blocks(initial_particles(problem, base, n_keep))
     for k in range(t):
         res = scan(k, prev, problem.motion_matrices(k), seeds.generator(base, seeds.SCAN, k))
-        particles[k] = prev = res.kept
-        est[k], covs[k] = _sample_moments(res.kept)
+        prev = res.kept
+        particles[k] = kept = prev.reshape(n_keep, STATE_DIM)
+        est[k], covs[k] = _sample_moments(kept)
         outs.append(res)
         tick(k + 1)
     names = [f for f in outs[0]._fields if f != "kept"]
@@ -59,9 +61,10 @@ def _chain(problem: Problem, base, n_keep: int, scan: Callable, tick) -> tuple:
 
 
 def chain_settings(n_iter: int, n_burn: int, opts: dict) -> Chain:
-    """The kernels' :class:`~smcmc.kernels.moves.Chain` record: ``N``, ``N_burn`` and
-    ``chol(Sigma_q)`` of the refinement proposal (option ``proposal_cov``)."""
-    return Chain(n_iter, n_burn, np.linalg.cholesky(opts["proposal_cov"]))
+    """The kernels' :class:`~smcmc.kernels.moves.Chain` record: ``N``, ``N_burn``,
+    ``chol(Sigma_q)`` of the refinement proposal (option ``proposal_cov``) and Algorithm 1's
+    move list for one target (a joint draw, then a refinement)."""
+    return Chain(n_iter, n_burn, np.linalg.cholesky(opts["proposal_cov"]), default_moves(1))
 
 
 def _acceptance(accepted: np.ndarray, n_iter: int) -> dict[str, float]:

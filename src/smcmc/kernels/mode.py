@@ -34,7 +34,7 @@ import numpy as np
 from numba import njit
 
 from smcmc.kernels.measurement import precision
-from smcmc.kernels.moves import predict
+from smcmc.kernels.moves import Motion, position, predict
 from smcmc.kernels.proxy import ZX, ZY, expand
 
 #: Gate of the global candidate search: predictive-plus-noise Mahalanobis radius.
@@ -49,18 +49,18 @@ MAX_HALVINGS = 30
 
 
 @njit(cache=True)
-def predictive_moments(
-    prev: np.ndarray, a: np.ndarray, chol_q: np.ndarray, out: np.ndarray
-) -> None:
-    """Mean and covariance of the predicted position ``H(A x_{k-1} + v)`` over particles.
+def predictive_moments(prev: np.ndarray, motion: Motion, t: int, out: np.ndarray) -> None:
+    """Mean and covariance of the predicted position ``H(A x_{k-1,t} + v)`` of target block
+    ``t`` over the particles ``prev`` (N, K, 4).
 
     Writes ``[m_x, m_y, C_xx, C_xy, C_yy]`` to ``out``: the moments of the stored particles
-    pushed through the transition, ``C = (A S A^T + Q)[:2, :2]``.
+    pushed through the transition, ``C = H (A S A^T + Q) H^T``.
     """
+    a, chol_q, h = motion.a, motion.chol_q, motion.h
     n = prev.shape[0]
     mean = np.zeros(4)
     for j in range(n):
-        mean += prev[j]
+        mean += prev[j, t]
     mean /= n
     pm = np.empty(4)
     predict(a, mean, pm)
@@ -69,18 +69,24 @@ def predictive_moments(
     ad = np.empty(4)
     for j in range(n):
         for r in range(4):
-            d[r] = prev[j, r] - mean[r]
+            d[r] = prev[j, t, r] - mean[r]
         predict(a, d, ad)
+        hd = position(h, ad)
         for r in range(2):
             for c in range(2):
-                cov[r, c] += ad[r] * ad[c]
+                cov[r, c] += hd[r] * hd[c]
+    hl = np.empty((2, 4))  # H chol(Q): H Q H^T = (H L)(H L)^T
+    for r in range(2):
+        for c in range(4):
+            hl[r, c] = (h[r, 0] * chol_q[0, c] + h[r, 1] * chol_q[1, c]
+                        + h[r, 2] * chol_q[2, c] + h[r, 3] * chol_q[3, c])
     for r in range(2):
         for c in range(2):
             q = 0.0
-            for t in range(4):
-                q += chol_q[r, t] * chol_q[c, t]
+            for s in range(4):
+                q += hl[r, s] * hl[c, s]
             cov[r, c] = cov[r, c] / max(n - 1, 1) + q
-    out[0], out[1] = pm[0], pm[1]
+    out[0], out[1] = position(h, pm)
     out[2], out[3], out[4] = cov[0, 0], 0.5 * (cov[0, 1] + cov[1, 0]), cov[1, 1]
 
 

@@ -27,11 +27,17 @@ class Motion(NamedTuple):
         ``chol(Q)``, lower triangular: draws of the joint proposal ``q_1``.
     q_prec : (4, 4) float64
         ``Q^{-1}``: the prior terms of the refinement's threshold ``psi_2``.
+    h : (2, 4) float64
+        ``H``, the observation matrix: a target block ``x_t`` is seen at ``H x_t``
+        (:func:`position`). The kernels read positions through it, never by index.
+
+    Every target block follows the same transition, independently of the others.
     """
 
     a: np.ndarray
     chol_q: np.ndarray
     q_prec: np.ndarray
+    h: np.ndarray
 
 
 class Chain(NamedTuple):
@@ -44,12 +50,18 @@ class Chain(NamedTuple):
     n_burn : int
         ``N_burn``; the last ``N - N_burn`` states are kept.
     chol_prop : (4, 4) float64
-        ``chol(Sigma_q)`` of the refinement random walk ``q_2``.
+        ``chol(Sigma_q)`` of the refinement random walk ``q_2`` (of one block).
+    moves : (n_moves, 2) int64
+        The moves of one iteration, in order, one row ``(kind, block)`` each
+        (:data:`MOVE_JOINT` with :data:`ALL_BLOCKS`, or :data:`MOVE_REFINE` with a block index):
+        a new kind of move for one target is a new row, not a new code path. The kernels'
+        per-move counters have one column per row. :func:`default_moves` gives Algorithm 1's.
     """
 
     n_iter: int
     n_burn: int
     chol_prop: np.ndarray
+    moves: np.ndarray
 
 
 @njit(inline="always")
@@ -82,16 +94,31 @@ def half_mahalanobis(x: np.ndarray, mean: np.ndarray, prec: np.ndarray) -> float
 
 
 @njit(inline="always")
+def position(h: np.ndarray, x: np.ndarray) -> tuple[float, float]:
+    """``H x`` of one target block ``x`` (4,): the position the likelihood sees.
+
+    Written as dot products so that any observation matrix works; with ``H = [I 0]`` it gives
+    the bits of ``(x[0], x[1])`` for a finite state (``1 x + 0 y = x``).
+    """
+    return (
+        h[0, 0] * x[0] + h[0, 1] * x[1] + h[0, 2] * x[2] + h[0, 3] * x[3],
+        h[1, 0] * x[0] + h[1, 1] * x[1] + h[1, 2] * x[2] + h[1, 3] * x[3],
+    )
+
+
+@njit(inline="always")
 def joint_draw(
     prev: np.ndarray, motion: Motion, rng, xprev_out: np.ndarray, x_out: np.ndarray,
     work: np.ndarray,
 ) -> None:
-    """Draw ``(x_k*, x_{k-1}*)`` from ``q_1``: a uniform stored particle, then the transition."""
+    """Draw ``(x_k*, x_{k-1}*)`` from ``q_1`` for all target blocks at once: a uniform stored
+    particle ``prev[j]`` (K, 4), then the transition of every block."""
     j = rng.integers(0, prev.shape[0])
-    for r in range(4):
-        xprev_out[r] = prev[j, r]
-    predict(motion.a, xprev_out, work)
-    affine_noise(work, motion.chol_q, rng, x_out)
+    for t in range(prev.shape[1]):
+        for r in range(4):
+            xprev_out[t, r] = prev[j, t, r]
+        predict(motion.a, xprev_out[t], work)
+        affine_noise(work, motion.chol_q, rng, x_out[t])
 
 
 @njit(inline="always")
@@ -102,52 +129,129 @@ def refine_threshold(
     return log_u - half_mahalanobis(x, pred, q_prec) + half_mahalanobis(xstar, pred, q_prec)
 
 
+#: Move kinds, column 0 of a move list (:attr:`Chain.moves`): a joint draw of the blocks
+#: (``q_1``), or a random-walk refinement of one block (``q_2``).
+MOVE_JOINT, MOVE_REFINE = 0, 1
+#: Column 1 of a joint draw's row: it draws every block.
+ALL_BLOCKS = -1
+
+
+def default_moves(n_targets: int = 1) -> np.ndarray:
+    """The move list of Algorithm 1: a joint draw of all blocks, then a refinement of each
+    block in turn; for one target ``[[MOVE_JOINT, ALL_BLOCKS], [MOVE_REFINE, 0]]``."""
+    rows = [(MOVE_JOINT, ALL_BLOCKS)] + [(MOVE_REFINE, t) for t in range(n_targets)]
+    return np.array(rows, dtype=np.int64)
+
+
+class Walk(NamedTuple):
+    """The chain's state and its proposal as target blocks, made by :func:`new_walk`.
+
+    Attributes
+    ----------
+    x, xprev : (K, 4) float64
+        The current state ``x_k`` and the stored particle ``x_{k-1}`` it was drawn from.
+    xs, xprev_s : (K, 4) float64
+        The proposal ``x_k*`` and (joint draws) its ``x_{k-1}*``.
+    pred : (4,) float64
+        ``A x_{k-1}`` of the refined block.
+    work : (4,) float64
+        Scratch.
+    """
+
+    x: np.ndarray
+    xprev: np.ndarray
+    xs: np.ndarray
+    xprev_s: np.ndarray
+    pred: np.ndarray
+    work: np.ndarray
+
+
+@njit(inline="always")
+def new_walk(n_targets: int) -> Walk:
+    """Fresh (uninitialised) buffers of a :class:`Walk` with ``n_targets`` blocks."""
+    return Walk(
+        np.empty((n_targets, 4)), np.empty((n_targets, 4)), np.empty((n_targets, 4)),
+        np.empty((n_targets, 4)), np.empty(4), np.empty(4),
+    )
+
+
 @njit(inline="always")
 def propose(
-    move: int, prev: np.ndarray, motion: Motion, chol_prop: np.ndarray, x: np.ndarray,
-    xprev: np.ndarray, rng, xprev_s: np.ndarray, xs: np.ndarray, pred: np.ndarray,
-    work: np.ndarray,
+    kind: int, block: int, prev: np.ndarray, motion: Motion, chol_prop: np.ndarray, walk: Walk,
+    rng,
 ) -> float:
-    """Draw move ``move``'s proposal into ``xs`` (0: joint draw, also ``xprev_s``; 1:
-    refinement of ``x``) and return its threshold ``M_k psi``."""
-    if move == 0:
-        joint_draw(prev, motion, rng, xprev_s, xs, work)
+    """Draw one move's proposal into ``walk.xs`` and return its threshold ``M_k psi``.
+
+    ``kind`` :data:`MOVE_JOINT`: ``q_1`` for all blocks, also ``walk.xprev_s``, and ``psi_1 =
+    log u``. :data:`MOVE_REFINE`: ``q_2`` on block ``block`` only, the others copied, and
+    ``psi_2`` with that block's prior terms (the blocks move independently a priori, so the
+    other blocks' terms cancel).
+    """
+    if kind == MOVE_JOINT:
+        joint_draw(prev, motion, rng, walk.xprev_s, walk.xs, walk.work)
         return np.log(rng.random())
-    predict(motion.a, xprev, pred)
-    affine_noise(x, chol_prop, rng, xs)
-    return refine_threshold(x, xs, pred, motion.q_prec, np.log(rng.random()))
+    x, xs = walk.x, walk.xs
+    for t in range(x.shape[0]):
+        if t != block:
+            for r in range(4):
+                xs[t, r] = x[t, r]
+    predict(motion.a, walk.xprev[block], walk.pred)
+    affine_noise(x[block], chol_prop, rng, xs[block])
+    return refine_threshold(x[block], xs[block], walk.pred, motion.q_prec, np.log(rng.random()))
+
+
+@njit(inline="always")
+def accept(kind: int, walk: Walk) -> None:
+    """Make the proposal the chain's state (and, for a joint draw, its ``x_{k-1}``)."""
+    walk.x[:] = walk.xs
+    if kind == MOVE_JOINT:
+        walk.xprev[:] = walk.xprev_s
 
 
 @njit(cache=True)
 def start_at(
-    prev: np.ndarray, motion: Motion, e0: float, e1: float, rng, xprev_out: np.ndarray,
+    prev: np.ndarray, motion: Motion, e: np.ndarray, rng, xprev_out: np.ndarray,
     x_out: np.ndarray,
 ) -> None:
-    """A chain start with position ``e``: ``(x_{k-1}, velocity)`` drawn given the position.
+    """A chain start with positions ``e`` (K, 2): ``(x_{k-1}, velocities)`` drawn given them.
 
-    Under the joint proposal ``q_1`` the stored particle ``j`` and the velocity given the
-    position ``e`` have the exact law ``P(j | e) ∝ N(e; (A x_j)_pos, Q_pp)`` and
-    ``v | j, e ~ N(m_v - L_vv^{-1} L_vp (e - m_pos), L_vv^{-1})`` with ``m = A x_j`` and
-    ``L = Q^{-1}``. A start with a random particle instead keeps an ancestor whose prediction
-    misses ``e`` by the predictive's spread, and with a sharp posterior the joint draws that
-    would replace it are almost never accepted, so the velocity stays biased all scan.
+    Under the joint proposal ``q_1`` the stored particle ``j`` and the velocity of block ``t``
+    given its position ``e_t`` have the exact law ``P(j | e) ∝ prod_t N(e_t; H A x_{j,t},
+    H Q H^T)`` and ``v_t | j, e_t ~ N(m_v - L_vv^{-1} L_vp (e_t - H m), L_vv^{-1})`` with
+    ``m = A x_{j,t}`` and ``L = Q^{-1}``. A start with a random particle instead keeps an
+    ancestor whose prediction misses ``e`` by the predictive's spread, and with a sharp
+    posterior the joint draws that would replace it are almost never accepted, so the
+    velocity stays biased all scan.
+
+    The velocity's conditional is written for ``H = [I 0]``: a block's entries 2 and 3 are what
+    the position does not see.
     """
-    a, chol_q, q_prec = motion.a, motion.chol_q, motion.q_prec
-    n = prev.shape[0]
-    q00 = chol_q[0, 0] ** 2 + chol_q[0, 1] ** 2 + chol_q[0, 2] ** 2 + chol_q[0, 3] ** 2
-    q01 = (chol_q[0, 0] * chol_q[1, 0] + chol_q[0, 1] * chol_q[1, 1]
-           + chol_q[0, 2] * chol_q[1, 2] + chol_q[0, 3] * chol_q[1, 3])
-    q11 = chol_q[1, 0] ** 2 + chol_q[1, 1] ** 2 + chol_q[1, 2] ** 2 + chol_q[1, 3] ** 2
+    a, chol_q, q_prec, h = motion.a, motion.chol_q, motion.q_prec, motion.h
+    n, n_targets = prev.shape[0], prev.shape[1]
+    # H chol(Q), so that H Q H^T = (H L)(H L)^T.
+    hl = np.zeros((2, 4))
+    for r in range(2):
+        for c in range(4):
+            hl[r, c] = (h[r, 0] * chol_q[0, c] + h[r, 1] * chol_q[1, c]
+                        + h[r, 2] * chol_q[2, c] + h[r, 3] * chol_q[3, c])
+    q00 = hl[0, 0] ** 2 + hl[0, 1] ** 2 + hl[0, 2] ** 2 + hl[0, 3] ** 2
+    q01 = (hl[0, 0] * hl[1, 0] + hl[0, 1] * hl[1, 1]
+           + hl[0, 2] * hl[1, 2] + hl[0, 3] * hl[1, 3])
+    q11 = hl[1, 0] ** 2 + hl[1, 1] ** 2 + hl[1, 2] ** 2 + hl[1, 3] ** 2
     det = q00 * q11 - q01 * q01
     i00, i01, i11 = q11 / det, -q01 / det, q00 / det
     logw = np.empty(n)
     m = np.empty(4)
     top = -np.inf
     for j in range(n):
-        predict(a, prev[j], m)
-        d0, d1 = e0 - m[0], e1 - m[1]
-        logw[j] = -0.5 * (i00 * d0 * d0 + 2.0 * i01 * d0 * d1 + i11 * d1 * d1)
-        top = max(top, logw[j])
+        lw = 0.0
+        for t in range(n_targets):
+            predict(a, prev[j, t], m)
+            p0, p1 = position(h, m)
+            d0, d1 = e[t, 0] - p0, e[t, 1] - p1
+            lw += -0.5 * (i00 * d0 * d0 + 2.0 * i01 * d0 * d1 + i11 * d1 * d1)
+        logw[j] = lw
+        top = max(top, lw)
     total = 0.0
     for j in range(n):
         logw[j] = np.exp(logw[j] - top)
@@ -160,23 +264,25 @@ def start_at(
         if u < acc:
             pick = j
             break
-    for r in range(4):
-        xprev_out[r] = prev[pick, r]
-    predict(a, xprev_out, m)
     # Velocity block of the precision: v | pos ~ N(m_v - L_vv^{-1} L_vp (e - m_p), L_vv^{-1}).
     l00, l01, l11 = q_prec[2, 2], q_prec[2, 3], q_prec[3, 3]
     ldet = l00 * l11 - l01 * l01
     c00, c01, c11 = l11 / ldet, -l01 / ldet, l00 / ldet
-    d0, d1 = e0 - m[0], e1 - m[1]
-    b0 = q_prec[2, 0] * d0 + q_prec[2, 1] * d1
-    b1 = q_prec[3, 0] * d0 + q_prec[3, 1] * d1
-    mv0 = m[2] - (c00 * b0 + c01 * b1)
-    mv1 = m[3] - (c01 * b0 + c11 * b1)
     s00 = np.sqrt(c00)
     s10 = c01 / s00
     s11 = np.sqrt(max(c11 - s10 * s10, 0.0))
-    z0 = rng.standard_normal()
-    z1 = rng.standard_normal()
-    x_out[0], x_out[1] = e0, e1
-    x_out[2] = mv0 + s00 * z0
-    x_out[3] = mv1 + s10 * z0 + s11 * z1
+    for t in range(n_targets):
+        for r in range(4):
+            xprev_out[t, r] = prev[pick, t, r]
+        predict(a, xprev_out[t], m)
+        p0, p1 = position(h, m)
+        d0, d1 = e[t, 0] - p0, e[t, 1] - p1
+        b0 = q_prec[2, 0] * d0 + q_prec[2, 1] * d1
+        b1 = q_prec[3, 0] * d0 + q_prec[3, 1] * d1
+        mv0 = m[2] - (c00 * b0 + c01 * b1)
+        mv1 = m[3] - (c01 * b0 + c11 * b1)
+        z0 = rng.standard_normal()
+        z1 = rng.standard_normal()
+        x_out[t, 0], x_out[t, 1] = e[t, 0], e[t, 1]
+        x_out[t, 2] = mv0 + s00 * z0
+        x_out[t, 3] = mv1 + s10 * z0 + s11 * z1

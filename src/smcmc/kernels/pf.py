@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 from smcmc.kernels.measurement import loglik_sum
-from smcmc.kernels.moves import Motion, affine_noise, predict
+from smcmc.kernels.moves import Motion, affine_noise, position, predict
 
 
 class BootstrapScan(NamedTuple):
@@ -16,12 +16,12 @@ class BootstrapScan(NamedTuple):
 
     Attributes
     ----------
-    resampled : (N, 4) float64
-        Equally weighted particles of ``x_k``.
-    mean : (4,) float64
+    resampled : (N, K, 4) float64
+        Equally weighted particles of ``x_k``, target blocks.
+    mean : (K, 4) float64
         Weighted posterior mean before resampling.
-    cov : (4, 4) float64
-        Weighted posterior covariance before resampling.
+    cov : (4K, 4K) float64
+        Weighted posterior covariance of the stacked blocks before resampling.
     ess : float
         Effective sample size ``1 / sum w^2`` of the weights.
     evaluations : int
@@ -41,7 +41,8 @@ def bootstrap_scan(prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Mot
 
     Parameters
     ----------
-    prev : (N, 4) equally weighted particles of ``x_{k-1}``.
+    prev : (N, K, 4) equally weighted particles of ``x_{k-1}``; the likelihood sees block 0
+        (the measurement interface scores one target, ``K = 1``).
     zx, zy : (M_k,) the scan's points.
     motion : :class:`~smcmc.kernels.moves.Motion` of the interval (``A`` and ``chol(Q)``).
     rec : the scan's measurement-model record (:mod:`smcmc.kernels.measurement`).
@@ -51,26 +52,30 @@ def bootstrap_scan(prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Mot
     -------
     BootstrapScan
     """
-    a, chol_q = motion.a, motion.chol_q
-    n = prev.shape[0]
-    parts = np.empty((n, 4))
+    a, chol_q, h = motion.a, motion.chol_q, motion.h
+    n, n_targets = prev.shape[0], prev.shape[1]
+    parts = np.empty((n, n_targets, 4))
     logw = np.empty(n)
     work = np.empty(4)
     for j in range(n):
-        predict(a, prev[j], work)
-        affine_noise(work, chol_q, rng, parts[j])
-        logw[j] = loglik_sum(rec, zx, zy, parts[j, 0], parts[j, 1])
+        for t in range(n_targets):
+            predict(a, prev[j, t], work)
+            affine_noise(work, chol_q, rng, parts[j, t])
+        p0, p1 = position(h, parts[j, 0])
+        logw[j] = loglik_sum(rec, zx, zy, p0, p1)
     w = np.exp(logw - np.max(logw))
     w /= np.sum(w)
-    mean = np.zeros(4)
+    mean = np.zeros((n_targets, 4))
     for j in range(n):
         mean += w[j] * parts[j]
-    cov = np.zeros((4, 4))
+    dim = 4 * n_targets
+    cov = np.zeros((dim, dim))
+    flat = mean.reshape(dim)
     for j in range(n):
-        d = parts[j] - mean
+        d = parts[j].reshape(dim) - flat
         cov += w[j] * np.outer(d, d)
     ess = 1.0 / np.sum(w * w)
-    resampled = np.empty((n, 4))
+    resampled = np.empty((n, n_targets, 4))
     u = rng.random() / n
     cum = w[0]
     src = 0

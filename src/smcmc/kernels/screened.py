@@ -63,7 +63,16 @@ from numba import njit
 
 from smcmc.kernels.measurement import loglik_sum, pack_points, precision, row_log_term
 from smcmc.kernels.mode import find_mode, predictive_moments
-from smcmc.kernels.moves import Chain, Motion, joint_draw, propose, start_at
+from smcmc.kernels.moves import (
+    Chain,
+    Motion,
+    accept,
+    joint_draw,
+    new_walk,
+    position,
+    propose,
+    start_at,
+)
 from smcmc.kernels.proxy import (
     CACHED,
     expand,
@@ -109,13 +118,13 @@ class ScreenedScan(NamedTuple):
 
     Attributes
     ----------
-    kept : (N - N_burn, 4) float64
+    kept : (N - N_burn, K, 4) float64
         Kept samples.
-    accepted : (2,) int64
-        Accepted joint draws and refinements.
-    sizes, looks : (N, 2) int64
+    accepted : (n_moves,) int64
+        Accepted proposals of every row of the move list (joint draws and refinements).
+    sizes, looks : (N, n_moves) int64
         Points drawn and looks of every second stage (0 when screened out).
-    passes : (2,) int64
+    passes : (n_moves,) int64
         Proposals that passed the screen (all of them without ``delayed``).
     evaluations : int
         Terms ``l_i`` computed (cache hits excluded).
@@ -123,7 +132,7 @@ class ScreenedScan(NamedTuple):
         Points visited by expansions (one ``exp`` each) and by strata splits (two).
     expansions : int
         Number of expansions.
-    disagreements : (2,) int64
+    disagreements : (n_moves,) int64
         Audited decisions that differ from the exact one on the full data.
     guard_state : int
         :data:`GUARD_NONE`, :data:`GUARD_BIMODAL`, :data:`GUARD_FEW_POINTS` or
@@ -256,10 +265,10 @@ def first_expansion(
     prev: np.ndarray, motion: Motion, pts: np.ndarray, rec, newton: int, sums: np.ndarray,
 ) -> FirstExpansion:
     """Expand at the mode of the position posterior under the Gaussian predictive of ``prev``
-    (first-expansion step, :func:`~smcmc.kernels.mode.find_mode`); ``sums`` receives the
-    surrogate's coefficient sums at ``e``. Needs at least one point."""
+    (N, K, 4), block 0 (first-expansion step, :func:`~smcmc.kernels.mode.find_mode`); ``sums``
+    receives the surrogate's coefficient sums at ``e``. Needs at least one point."""
     pred_moments = np.empty(5)
-    predictive_moments(prev, motion.a, motion.chol_q, pred_moments)
+    predictive_moments(prev, motion, 0, pred_moments)
     mode = np.empty(8)
     n_passes = find_mode(rec, pts, pred_moments, newton, MODE_TOL, sums, mode)
     return FirstExpansion(mode[0], mode[1], n_passes, mode[6], mode[7])
@@ -415,14 +424,16 @@ def screened_scan(
     -------
     ScreenedScan
     """
-    n_iter, n_burn, chol_prop = chain.n_iter, chain.n_burn, chain.chol_prop
+    n_iter, n_burn, chol_prop, moves = chain.n_iter, chain.n_burn, chain.chol_prop, chain.moves
+    h = motion.h
+    n_moves = moves.shape[0]
     m = zx.shape[0]
-    kept = np.empty((n_iter - n_burn, 4))
-    accepted = np.zeros(2, dtype=np.int64)
-    passes = np.zeros(2, dtype=np.int64)
-    sizes = np.zeros((n_iter, 2), dtype=np.int64)
-    looks = np.zeros((n_iter, 2), dtype=np.int64)
-    disagreements = np.zeros(2, dtype=np.int64)
+    kept = np.empty((n_iter - n_burn, prev.shape[1], 4))
+    accepted = np.zeros(n_moves, dtype=np.int64)
+    passes = np.zeros(n_moves, dtype=np.int64)
+    sizes = np.zeros((n_iter, n_moves), dtype=np.int64)
+    looks = np.zeros((n_iter, n_moves), dtype=np.int64)
+    disagreements = np.zeros(n_moves, dtype=np.int64)
     evaluations = 0
     expansion_evaluations = 0
     expansions = 0
@@ -446,12 +457,8 @@ def screened_scan(
     rest_bound = bound
     ball = 0.0
     sched_rest = sched
-    xprev = np.empty(4)
-    x = np.empty(4)
-    xprev_s = np.empty(4)
-    xs = np.empty(4)
-    pred = np.empty(4)
-    work = np.empty(4)
+    walk = new_walk(prev.shape[1])
+    x, xs = walk.x, walk.xs
     exact_stage2 = not cfg.subsample  # the guard sets it when it switches the screen off
 
     e0 = e1 = 0.0
@@ -473,12 +480,16 @@ def screened_scan(
         # Start at the expansion point: where the surrogate is lighter-tailed than the
         # likelihood, delayed acceptance from a far start stalls (the second stage rejects
         # every move towards the mode), although its stationary law is exact.
-        start_at(prev, motion, e0, e1, rng, xprev, x)
+        # One expansion point, of block 0: the surrogate is built for one target (K = 1).
+        start = np.empty((1, 2))
+        start[0, 0], start[0, 1] = e0, e1
+        start_at(prev, motion, start, rng, walk.xprev, x)
     else:
-        joint_draw(prev, motion, rng, xprev, x, work)
+        joint_draw(prev, motion, rng, walk.xprev, x, walk.work)
     cur = 0.0
     if exact_stage2:
-        cur = loglik_sum(rec, zx, zy, x[0], x[1])
+        p0, p1 = position(h, x[0])
+        cur = loglik_sum(rec, zx, zy, p0, p1)
         evaluations += m
     check_at = n_burn // 2  # the guard looks at the second stages of burn-in's first half
     window_passes = 0
@@ -494,16 +505,17 @@ def screened_scan(
             expansion_evaluations += m
             expansions += 1
             split, drawn, stages = False, 0, 0
-        for move in range(2):
-            threshold = propose(
-                move, prev, motion, chol_prop, x, xprev, rng, xprev_s, xs, pred, work
-            )
+        for move in range(n_moves):
+            kind = moves[move, 0]
+            threshold = propose(kind, moves[move, 1], prev, motion, chol_prop, walk, rng)
             prop = 0.0
             if m == 0:
                 # No data: the likelihood ratio is 1 and the decision is the prior's.
                 acc = threshold < 0.0
             else:
-                move_coefficients(cfg.order, x[0], x[1], xs[0], xs[1], e0, e1, coef)
+                x0, x1 = position(h, x[0])
+                xs0, xs1 = position(h, xs[0])
+                move_coefficients(cfg.order, x0, x1, xs0, xs1, e0, e1, coef)
                 total = proxy_sum(sums, coef)
                 passed, psi, proxy_mean = screen_step(screen, total, threshold, m, rng)
                 acc = False
@@ -511,22 +523,22 @@ def screened_scan(
                 if passed:
                     passes[move] += 1
                     if exact_stage2:
-                        prop = loglik_sum(rec, zx, zy, xs[0], xs[1])
+                        prop = loglik_sum(rec, zx, zy, xs0, xs1)
                         evaluations += m
                         s = m
                         acc = prop - cur - total > m * (psi - proxy_mean)
                     else:
                         inside = split and (
-                            (x[0] - e0) ** 2 + (x[1] - e1) ** 2 <= ball * ball
-                            and (xs[0] - e0) ** 2 + (xs[1] - e1) ** 2 <= ball * ball
+                            (x0 - e0) ** 2 + (x1 - e1) ** 2 <= ball * ball
+                            and (xs0 - e0) ** 2 + (xs1 - e1) ** 2 <= ball * ball
                         )
                         if inside:
                             # Exact stratum, then the rest against the shifted threshold:
                             # sum_E r + sum_rest r + M (proxy_mean - psi) > 0.
                             r_bound = residual_range(
-                                cfg.order, rest_bound, x[0], x[1], xs[0], xs[1], e0, e1
+                                cfg.order, rest_bound, x0, x1, xs0, xs1, e0, e1
                             )
-                            q = Decision(x[0], x[1], xs[0], xs[1], psi, r_bound, proxy_mean)
+                            q = Decision(x0, x1, xs0, xs1, psi, r_bound, proxy_mean)
                             part = exact_stratum(
                                 rec, pts, coef, q, n_exact, ws, cfg.cache, exact_buf
                             )
@@ -539,9 +551,7 @@ def screened_scan(
                                     perm_rest[:m_rest], ws.uniforms, ws.cursor, ws.cache_val,
                                     cache_gen[n_exact:], prop_buf, ws.rbuf,
                                 )
-                                q = Decision(
-                                    x[0], x[1], xs[0], xs[1], 0.0, r_bound, shift / m_rest
-                                )
+                                q = Decision(x0, x1, xs0, xs1, 0.0, r_bound, shift / m_rest)
                                 verdict = decide_packed(
                                     rec, pts[n_exact:], coef, q, sched_rest, ws_rest,
                                     cfg.cache, rng,
@@ -551,9 +561,9 @@ def screened_scan(
                             s = n_exact + s_rest
                         else:
                             r_bound = residual_range(
-                                cfg.order, bound, x[0], x[1], xs[0], xs[1], e0, e1
+                                cfg.order, bound, x0, x1, xs0, xs1, e0, e1
                             )
-                            q = Decision(x[0], x[1], xs[0], xs[1], psi, r_bound, proxy_mean)
+                            q = Decision(x0, x1, xs0, xs1, psi, r_bound, proxy_mean)
                             verdict = decide_packed(rec, pts, coef, q, sched, ws, cfg.cache, rng)
                             acc, s, w = verdict.accept, verdict.size, verdict.looks
                             ev = verdict.evaluations
@@ -562,8 +572,8 @@ def screened_scan(
                         looks[it, move] = w
                         evaluations += ev
                         if cfg.audit:
-                            full = loglik_sum(rec, zx, zy, xs[0], xs[1]) - loglik_sum(
-                                rec, zx, zy, x[0], x[1]
+                            full = loglik_sum(rec, zx, zy, xs0, xs1) - loglik_sum(
+                                rec, zx, zy, x0, x1
                             )
                             if ((full - total) / m + proxy_mean > psi) != acc:
                                 disagreements[move] += 1
@@ -577,10 +587,8 @@ def screened_scan(
                         window_accepts += acc
             if acc:
                 accepted[move] += 1
-                x[:] = xs
+                accept(kind, walk)
                 cur = prop
-                if move == 0:
-                    xprev[:] = xprev_s
         if stratified and not split and stages > 0 and drawn >= m:
             n_exact, rest_bound, ball = build_strata(
                 pts, cache_gen, tb, sums, e0, e1, rec, bound, drawn / stages
@@ -598,18 +606,20 @@ def screened_scan(
             screen = False
             exact_stage2 = True
             guard_state = GUARD_STAGE2
-            cur = loglik_sum(rec, zx, zy, x[0], x[1])
+            p0, p1 = position(h, x[0])
+            cur = loglik_sum(rec, zx, zy, p0, p1)
             evaluations += m
         if it < n_burn:
+            p0, p1 = position(h, x[0])
             if it >= half:
-                burn_sum0 += x[0]
-                burn_sum1 += x[1]
+                burn_sum0 += p0
+                burn_sum1 += p1
             if (
                 cfg.kappa > 0.0 and m > 0 and (screen or not exact_stage2)
                 and since >= cfg.kappa * m
-                and far_from_expansion(x[0], x[1], e0, e1, sums, cfg.rho)
+                and far_from_expansion(p0, p1, e0, e1, sums, cfg.rho)
             ):
-                e0, e1 = x[0], x[1]
+                e0, e1 = p0, p1
                 expand(rec, pts, e0, e1, sums)
                 expansion_evaluations += m
                 expansions += 1

@@ -1,4 +1,10 @@
-"""One scan of sequential MCMC: standard (paper, Algorithm 1) and subsampled (Algorithm 2)."""
+"""One scan of sequential MCMC: standard (paper, Algorithm 1) and subsampled (Algorithm 2).
+
+States are arrays of target blocks: particles ``(N, K, 4)``, a state ``(K, 4)``, and the moves
+of an iteration are the rows of ``chain.moves`` (:class:`~smcmc.kernels.moves.Chain`). The
+measurement interface (:mod:`smcmc.kernels.measurement`) scores one target's position, so the
+likelihood sees block 0, at ``H x_0`` (``K = 1``).
+"""
 
 from __future__ import annotations
 
@@ -11,11 +17,12 @@ from smcmc.kernels.measurement import loglik_sum
 from smcmc.kernels.moves import (
     Chain,
     Motion,
-    affine_noise,
+    accept,
     joint_draw,
+    new_walk,
+    position,
     predict,
     propose,
-    refine_threshold,
 )
 from smcmc.kernels.subsample import (
     GEN,
@@ -64,10 +71,10 @@ class StandardScan(NamedTuple):
 
     Attributes
     ----------
-    kept : (N - N_burn, 4) float64
+    kept : (N - N_burn, K, 4) float64
         The kept samples of ``x_k``.
-    accepted : (2,) int64
-        Accepted joint draws and refinements.
+    accepted : (n_moves,) int64
+        Accepted proposals of every row of the move list (joint draws and refinements).
     evaluations : int
         Terms ``l_i`` evaluated.
     """
@@ -82,19 +89,19 @@ class SubsampledScan(NamedTuple):
 
     Attributes
     ----------
-    kept : (N - N_burn, 4) float64
+    kept : (N - N_burn, K, 4) float64
         Kept samples.
-    accepted : (2,) int64
-        Accepted joint draws and refinements.
-    sizes : (N, 2) int64
-        ``S`` of every joint draw and refinement.
-    looks : (N, 2) int64
+    accepted : (n_moves,) int64
+        Accepted proposals of every row of the move list.
+    sizes : (N, n_moves) int64
+        ``S`` of every move (joint draws and refinements).
+    looks : (N, n_moves) int64
         Batches looked at per decision.
     evaluations : int
         Terms ``l_i`` computed (cache hits excluded).
     gradient_evaluations : int
         Per-point gradients computed for the proxies (``M`` per update).
-    disagreements : (2,) int64
+    disagreements : (n_moves,) int64
         Decisions that differ from exact MH on the full data (``audit`` only; the audit's own
         full-data terms are not counted in ``evaluations``).
     """
@@ -116,11 +123,11 @@ def standard_scan(
 
     Parameters
     ----------
-    prev : (N_p, 4) particles of ``x_{k-1}`` (unweighted).
+    prev : (N_p, K, 4) particles of ``x_{k-1}`` (unweighted).
     zx, zy : (M_k,) coordinates of the scan's points.
     motion : :class:`~smcmc.kernels.moves.Motion`, the transition of this interval.
     chain : :class:`~smcmc.kernels.moves.Chain`: ``N``, ``N_burn`` (``N - N_burn`` samples
-        are kept) and the refinement's ``chol(Sigma_q)``.
+        are kept), the refinement's ``chol(Sigma_q)`` and the move list.
     rec : the scan's measurement-model record (:mod:`smcmc.kernels.measurement`).
     rng : numpy ``Generator``.
 
@@ -131,40 +138,30 @@ def standard_scan(
     Notes
     -----
     The chain starts from a joint draw taken as accepted. The current state's log-likelihood is
-    cached, so each MH move evaluates exactly ``M_k`` terms: ``M_k (2N + 1)`` per scan.
+    cached, so each MH move evaluates exactly ``M_k`` terms: ``M_k (n_moves N + 1)`` per scan.
     """
-    a, q_prec = motion.a, motion.q_prec
-    n_iter, n_burn, chol_prop = chain.n_iter, chain.n_burn, chain.chol_prop
+    n_iter, n_burn, chol_prop, moves = chain.n_iter, chain.n_burn, chain.chol_prop, chain.moves
+    h = motion.h
     m = zx.shape[0]
-    kept = np.empty((n_iter - n_burn, 4))
-    accepted = np.zeros(2, dtype=np.int64)
-    xprev = np.empty(4)
-    x = np.empty(4)
-    xprev_s = np.empty(4)
-    xs = np.empty(4)
-    pred = np.empty(4)
-    work = np.empty(4)
-    joint_draw(prev, motion, rng, xprev, x, work)
-    cur = loglik_sum(rec, zx, zy, x[0], x[1])
+    kept = np.empty((n_iter - n_burn, prev.shape[1], 4))
+    accepted = np.zeros(moves.shape[0], dtype=np.int64)
+    walk = new_walk(prev.shape[1])
+    x, xs = walk.x, walk.xs
+    joint_draw(prev, motion, rng, walk.xprev, x, walk.work)
+    p0, p1 = position(h, x[0])
+    cur = loglik_sum(rec, zx, zy, p0, p1)
     evaluations = m
     for it in range(n_iter):
-        joint_draw(prev, motion, rng, xprev_s, xs, work)
-        prop = loglik_sum(rec, zx, zy, xs[0], xs[1])
-        evaluations += m
-        if prop - cur > np.log(rng.random()):
-            xprev[:] = xprev_s
-            x[:] = xs
-            cur = prop
-            accepted[0] += 1
-        predict(a, xprev, pred)
-        affine_noise(x, chol_prop, rng, xs)
-        threshold = refine_threshold(x, xs, pred, q_prec, np.log(rng.random()))
-        prop = loglik_sum(rec, zx, zy, xs[0], xs[1])
-        evaluations += m
-        if prop - cur > threshold:
-            x[:] = xs
-            cur = prop
-            accepted[1] += 1
+        for mv in range(moves.shape[0]):
+            kind = moves[mv, 0]
+            threshold = propose(kind, moves[mv, 1], prev, motion, chol_prop, walk, rng)
+            p0, p1 = position(h, xs[0])
+            prop = loglik_sum(rec, zx, zy, p0, p1)
+            evaluations += m
+            if prop - cur > threshold:
+                accept(kind, walk)
+                cur = prop
+                accepted[mv] += 1
         if it >= n_burn:
             kept[it - n_burn] = x
     return StandardScan(kept, accepted, evaluations)
@@ -194,13 +191,15 @@ def subsampled_scan(
     """
     hess_bound, span, bound_mode = cfg.hess_bound, cfg.span, cfg.bound_mode
     delta, gamma, p, use_cache, audit = cfg.delta, cfg.gamma, cfg.p, cfg.cache, cfg.audit
-    n_iter, n_burn, chol_prop = chain.n_iter, chain.n_burn, chain.chol_prop
+    n_iter, n_burn, chol_prop, moves = chain.n_iter, chain.n_burn, chain.chol_prop, chain.moves
+    h = motion.h
+    n_moves = moves.shape[0]
     m = zx.shape[0]
-    kept = np.empty((n_iter - n_burn, 4))
-    accepted = np.zeros(2, dtype=np.int64)
-    sizes = np.zeros((n_iter, 2), dtype=np.int64)
-    looks = np.zeros((n_iter, 2), dtype=np.int64)
-    disagreements = np.zeros(2, dtype=np.int64)
+    kept = np.empty((n_iter - n_burn, prev.shape[1], 4))
+    accepted = np.zeros(n_moves, dtype=np.int64)
+    sizes = np.zeros((n_iter, n_moves), dtype=np.int64)
+    looks = np.zeros((n_iter, n_moves), dtype=np.int64)
+    disagreements = np.zeros(n_moves, dtype=np.int64)
     evaluations = 0
     gradient_evaluations = 0
     ws = subsample_work(m, False)
@@ -209,44 +208,41 @@ def subsampled_scan(
     gx = np.empty(m)
     gy = np.empty(m)
     gstat = np.zeros(4)
-    xprev = np.empty(4)
-    x = np.empty(4)
-    xprev_s = np.empty(4)
-    xs = np.empty(4)
+    walk = new_walk(prev.shape[1])
+    x, xs = walk.x, walk.xs
     pred = np.empty(4)
-    work = np.empty(4)
 
-    predict(motion.a, prev.sum(axis=0) / prev.shape[0], pred)
-    e0, e1 = pred[0], pred[1]
+    predict(motion.a, (prev.sum(axis=0) / prev.shape[0])[0], pred)
+    e0, e1 = position(h, pred)
     expansion_gradients(rec, zx, zy, e0, e1, gx, gy, gstat)
     gradient_evaluations += m
-    joint_draw(prev, motion, rng, xprev, x, work)
+    joint_draw(prev, motion, rng, walk.xprev, x, walk.work)
     for it in range(n_iter):
         if it == n_burn and n_burn > 0:
-            e0, e1 = x[0], x[1]
+            e0, e1 = position(h, x[0])
             expansion_gradients(rec, zx, zy, e0, e1, gx, gy, gstat)
             gradient_evaluations += m
-        for move in range(2):
-            threshold = propose(
-                move, prev, motion, chol_prop, x, xprev, rng, xprev_s, xs, pred, work
-            )
+        for move in range(n_moves):
+            kind = moves[move, 0]
+            threshold = propose(kind, moves[move, 1], prev, motion, chol_prop, walk, rng)
             if m == 0:
                 # No data: the likelihood ratio is 1 and the decision is the prior's.
                 acc = threshold < 0.0
             else:
+                x0, x1 = position(h, x[0])
+                xs0, xs1 = position(h, xs[0])
                 psi = threshold / m
                 r_bound = range_bound(
-                    bound_mode, hess_bound, span, x[0], x[1], xs[0], xs[1], e0, e1,
-                    gstat[2], gstat[3],
+                    bound_mode, hess_bound, span, x0, x1, xs0, xs1, e0, e1, gstat[2], gstat[3]
                 )
-                proxy_mean = (gstat[0] * (xs[0] - x[0]) + gstat[1] * (xs[1] - x[1])) / m
-                q = Decision(x[0], x[1], xs[0], xs[1], psi, r_bound, proxy_mean)
+                proxy_mean = (gstat[0] * (xs0 - x0) + gstat[1] * (xs1 - x1)) / m
+                q = Decision(x0, x1, xs0, xs1, psi, r_bound, proxy_mean)
                 verdict = decide(rec, zx, zy, gx, gy, q, rule, ws, use_cache, rng)
                 acc, s, w, ev = verdict.accept, verdict.size, verdict.looks, verdict.evaluations
                 sizes[it, move] = s
                 looks[it, move] = w
                 evaluations += ev
-                if audit and (exact_gap(rec, zx, zy, x[0], x[1], xs[0], xs[1], psi) > 0.0) != acc:
+                if audit and (exact_gap(rec, zx, zy, x0, x1, xs0, xs1, psi) > 0.0) != acc:
                     disagreements[move] += 1
                 if acc and use_cache:
                     # The proposal's terms just computed are the new state's: keep them.
@@ -257,9 +253,7 @@ def subsampled_scan(
                         cache_gen[perm[t]] = gen
             if acc:
                 accepted[move] += 1
-                x[:] = xs
-                if move == 0:
-                    xprev[:] = xprev_s
+                accept(kind, walk)
         if it >= n_burn:
             kept[it - n_burn] = x
     return SubsampledScan(
