@@ -7,10 +7,17 @@ import pytest
 
 import smcmc
 from smcmc.kernels import screened as sc
-from smcmc.kernels.measurement import pack_points
+from smcmc.kernels.measurement import loglik_sum, pack_points
 from smcmc.kernels.moves import Motion
-from smcmc.kernels.proxy import CACHED, expand, move_coefficients, proxy_sum
-from smcmc.kernels.subsample import GEN, Decision, subsample_work
+from smcmc.kernels.proxy import CACHED, expand, move_coefficients, proxy_sum, residual_range
+from smcmc.kernels.subsample import (
+    GEN,
+    Decision,
+    Schedule,
+    decide_packed,
+    look_schedule,
+    subsample_work,
+)
 from smcmc.models import TrackingModel
 from smcmc.problem import OBSERVATION
 
@@ -151,3 +158,124 @@ def test_reexpansion_distance_in_surrogate_sds():
     assert not sc.far_from_expansion(0.0, 1.9, 0.0, 0.0, sums, 2.0)
     flat = np.array([0.0, 0.0, 1.0, 0.0, -1.0])  # not negative definite: no scale
     assert sc.far_from_expansion(0.0, 0.0, 0.0, 0.0, flat, 2.0)
+
+
+# The second stage's steps: exact MH, subsampled correction (global bound or strata), audit.
+
+def _config(delta: float) -> sc.ScreenConfig:
+    return sc.ScreenConfig(
+        order=2, delayed=False, subsample=True, delta=delta, gamma=1.2, p=2.0, first_batch=1,
+        newton=20, kappa=16.0, rho=2.0, settle=False, strata=True, cache=True, audit=False,
+        guard=0.5,
+    )
+
+
+def _stage2(model, pts, e, delta):
+    theta, packed, sums = _packed(model, pts, e)
+    m = packed.shape[0]
+    ends, logs = look_schedule(m, 1, 1.2, delta, 2.0)
+    bound = model.measurement.third_derivative_bound
+    st = sc.Stage2(
+        packed, np.zeros(5), subsample_work(m, True), Schedule(ends, logs), np.arange(m),
+        np.empty(m), 2, bound, True,
+    )
+    return theta, st, sums
+
+
+def _move(st, sums, x, xs, e, psi):
+    """The single-stage query of the move x -> xs (no screen): threshold psi, proxies' mean."""
+    m = st.pts.shape[0]
+    move_coefficients(2, x[0], x[1], xs[0], xs[1], e[0], e[1], st.coef)
+    total = proxy_sum(sums, st.coef)
+    return Decision(x[0], x[1], xs[0], xs[1], psi, 0.0, total / m), total
+
+
+def _full_gap(model, pts, x, xs):
+    """``(l(x*) - l(x)) / M`` on the full data, from the numpy terms."""
+    terms = TrackingModel(measurement=model.measurement).log_terms
+    return (terms(pts, xs).sum() - terms(pts, x).sum()) / pts.shape[0]
+
+
+def test_correct_exact_is_mh_on_the_full_data(scan):
+    model, pts, truth = scan
+    theta, st, sums = _stage2(model, pts, truth[:2], 0.1)
+    x, xs = truth[:2] + 0.05, truth[:2] - 0.04
+    zx, zy = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+    cur = loglik_sum(theta, zx, zy, x[0], x[1])
+    gap = _full_gap(model, pts, x, xs)
+    for psi, want in ((gap - 1e-6, True), (gap + 1e-6, False)):
+        q, total = _move(st, sums, x, xs, truth[:2], psi)
+        out = sc.correct_exact(theta, zx, zy, q, cur, total)
+        assert out.accept == want
+        assert out.prop == loglik_sum(theta, zx, zy, xs[0], xs[1])
+
+
+def test_audit_flags_only_a_decision_that_differs_from_the_exact_one(scan):
+    model, pts, truth = scan
+    theta, st, sums = _stage2(model, pts, truth[:2], 0.1)
+    x, xs = truth[:2] + 0.05, truth[:2] - 0.04
+    zx, zy = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+    gap = _full_gap(model, pts, x, xs)
+    for psi, exact in ((gap - 1e-6, True), (gap + 1e-6, False)):
+        q, total = _move(st, sums, x, xs, truth[:2], psi)
+        assert not sc.audit_disagrees(theta, zx, zy, q, total, exact)
+        assert sc.audit_disagrees(theta, zx, zy, q, total, not exact)
+
+
+def test_correct_subsampled_without_strata_is_one_decide_packed(scan):
+    # The global-bound branch is decide_packed on all points, same draws, same verdict.
+    model, pts, truth = scan
+    x, xs = truth[:2] + 0.05, truth[:2] - 0.04
+    theta, st, sums = _stage2(model, pts, truth[:2], 0.1)
+    ref_theta, ref, _ = _stage2(model, pts, truth[:2], 0.1)
+    off = sc.Split(False, 0, st.bound, 0.0, st.sched)
+    for psi in (-0.02, 0.0, 0.02):
+        q, _ = _move(st, sums, x, xs, truth[:2], psi)
+        r_bound = residual_range(2, st.bound, x[0], x[1], xs[0], xs[1], truth[0], truth[1])
+        out = sc.correct_subsampled(theta, st, off, q, truth[0], truth[1],
+                                    np.random.default_rng(3))
+        want = decide_packed(ref_theta, ref.pts, st.coef, q._replace(rng_bound=r_bound),
+                             ref.sched, ref.ws, True, np.random.default_rng(3))
+        assert not out.inside
+        assert (out.accept, out.size, out.looks, out.evaluations) == tuple(want)
+        if want.accept:  # decide_packed leaves the commit to its caller
+            sc.commit_cache(ref.pts, ref.ws, want.size, 0, ref.perm_rest, ref.exact_buf, False)
+        assert np.array_equal(st.pts, ref.pts, equal_nan=True)
+        assert np.array_equal(st.ws.cache_gen, ref.ws.cache_gen)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_correct_subsampled_inside_the_strata_decides_as_the_full_data(scan, sign):
+    # With delta = 1e-9 the subsampled decision is the exact one but with probability 1e-9.
+    model, pts, truth = scan
+    e = truth[:2]
+    theta, st, sums = _stage2(model, pts, e, 1e-9)
+    m = st.pts.shape[0]
+    split = sc.stratify(theta, st, sums, e[0], e[1], np.empty(m), 0.2 * m, _config(1e-9))
+    assert split.active and 0 < split.n_exact < m and split.ball > 0.1
+    assert split.sched.ends[-1] == m - split.n_exact
+    x, xs = e + 0.02, e - 0.03
+    gap = _full_gap(model, pts, x, xs)
+    q, _ = _move(st, sums, x, xs, e, gap - sign * 1e-4)
+    out = sc.correct_subsampled(theta, st, split, q, e[0], e[1], np.random.default_rng(4))
+    assert out.inside and out.accept == (sign > 0)
+    assert split.n_exact <= out.size <= m
+    assert out.evaluations == 2 * out.size  # nothing cached yet
+    if out.accept:  # the proposal's terms are now the cached state's
+        terms = TrackingModel(measurement=model.measurement).log_terms
+        valid = st.ws.cache_gen == st.ws.cursor[GEN]
+        assert np.count_nonzero(valid) == out.size
+        np.testing.assert_allclose(st.pts[valid, CACHED], terms(st.pts[valid, :2], xs),
+                                   rtol=0, atol=1e-12)
+
+
+def test_correct_subsampled_outside_the_ball_uses_the_global_bound(scan):
+    model, pts, truth = scan
+    e = truth[:2]
+    theta, st, sums = _stage2(model, pts, e, 0.1)
+    m = st.pts.shape[0]
+    split = sc.stratify(theta, st, sums, e[0], e[1], np.empty(m), 0.2 * m, _config(0.1))
+    far = e + 2.0 * split.ball
+    q, _ = _move(st, sums, e, far, e, 0.0)
+    out = sc.correct_subsampled(theta, st, split, q, e[0], e[1], np.random.default_rng(5))
+    assert not out.inside

@@ -405,6 +405,197 @@ def commit_cache(
             cache_gen[perm[t]] = gen
 
 
+class Stage2(NamedTuple):
+    """What the second stages of a scan share (made once per scan by :func:`screened_scan`).
+
+    Attributes
+    ----------
+    pts : (M, 8) float64
+        The packed points (:func:`~smcmc.kernels.measurement.pack_points`); the strata step
+        reorders their rows, and column ``CACHED`` holds the current state's terms.
+    coef : (5,) float64
+        The move's proxy coefficients (:func:`~smcmc.kernels.proxy.move_coefficients`).
+    ws : SubsampleWork
+        The subsampled decisions' buffers (packed: no ``cache_val``).
+    sched : Schedule
+        The look schedule over all ``M`` points.
+    perm_rest : (M,) int64
+        The rest's index permutation once the strata exist (rows ``n_exact + perm_rest[t]``).
+    exact_buf : (M,) float64
+        The proposal's terms of the exact stratum.
+    order : int
+        The proxies' order, 1 or 2.
+    bound : float
+        The global remainder bound ``Y`` or ``T`` (:func:`~smcmc.kernels.proxy.residual_range`).
+    cache : bool
+        Reuse and store the current state's terms.
+    """
+
+    pts: np.ndarray
+    coef: np.ndarray
+    ws: SubsampleWork
+    sched: Schedule
+    perm_rest: np.ndarray
+    exact_buf: np.ndarray
+    order: int
+    bound: float
+    cache: bool
+
+
+class Split(NamedTuple):
+    """The strata of the current expansion point, as the second stages use them.
+
+    Attributes
+    ----------
+    active : bool
+        The strata are built for the current expansion point (else the global bound is used).
+    n_exact, rest_bound, ball : int, float, float
+        As :class:`Strata`.
+    sched : Schedule
+        The look schedule over the rest's ``M - n_exact`` points.
+    """
+
+    active: bool
+    n_exact: int
+    rest_bound: float
+    ball: float
+    sched: Schedule
+
+
+class Correction(NamedTuple):
+    """The outcome of a subsampled second stage (:func:`correct_subsampled`).
+
+    Attributes
+    ----------
+    accept : bool
+        The move is accepted.
+    size : int
+        Points drawn, the exact stratum included.
+    looks : int
+        Batches looked at (0 when the exact stratum was all the points).
+    evaluations : int
+        Terms ``l_i`` computed (cache hits excluded).
+    inside : bool
+        Both states lay inside the strata's ball: the strata were used, not the global bound.
+    """
+
+    accept: bool
+    size: int
+    looks: int
+    evaluations: int
+    inside: bool
+
+
+@njit(cache=True)
+def correct_subsampled(
+    rec, st: Stage2, split: Split, q: Decision, e0: float, e1: float, rng
+) -> Correction:
+    """The second stage by adaptive subsampling (correct step, Algorithm 3 on the residuals).
+
+    Accept when ``mean_i r_i + q.proxy_mean > q.psi`` says so within ``delta``. Inside the
+    strata's ball, the exact stratum is summed in full (:func:`exact_stratum`) and the rest
+    subsampled against the shifted threshold with its own bound,
+    ``sum_E r + sum_rest r + M (proxy_mean - psi) > 0``; elsewhere every point is subsampled
+    with the global bound ``st.bound``. After an acceptance the proposal's terms just
+    computed become the cached terms of the new state (:func:`commit_cache`).
+    ``q.rng_bound`` is not used: the range bound is computed here, from the stratum used.
+    """
+    x0, x1, xs0, xs1 = q.x0, q.x1, q.xs0, q.xs1
+    pts, coef, ws = st.pts, st.coef, st.ws
+    m = pts.shape[0]
+    n_exact = split.n_exact
+    ball2 = split.ball * split.ball
+    inside = split.active and (
+        (x0 - e0) ** 2 + (x1 - e1) ** 2 <= ball2 and (xs0 - e0) ** 2 + (xs1 - e1) ** 2 <= ball2
+    )
+    if inside:
+        r_bound = residual_range(st.order, split.rest_bound, x0, x1, xs0, xs1, e0, e1)
+        qr = Decision(x0, x1, xs0, xs1, q.psi, r_bound, q.proxy_mean)
+        part = exact_stratum(rec, pts, coef, qr, n_exact, ws, st.cache, st.exact_buf)
+        shift, ev = part.shift, part.evaluations
+        m_rest = m - n_exact
+        if m_rest == 0:
+            acc, s_rest, w = shift > 0.0, 0, 0
+        else:
+            ws_rest = SubsampleWork(
+                st.perm_rest[:m_rest], ws.uniforms, ws.cursor, ws.cache_val,
+                ws.cache_gen[n_exact:], ws.prop_buf, ws.rbuf,
+            )
+            qr = Decision(x0, x1, xs0, xs1, 0.0, r_bound, shift / m_rest)
+            verdict = decide_packed(
+                rec, pts[n_exact:], coef, qr, split.sched, ws_rest, st.cache, rng
+            )
+            acc, s_rest, w = verdict.accept, verdict.size, verdict.looks
+            ev += verdict.evaluations
+        s = n_exact + s_rest
+    else:
+        r_bound = residual_range(st.order, st.bound, x0, x1, xs0, xs1, e0, e1)
+        qr = Decision(x0, x1, xs0, xs1, q.psi, r_bound, q.proxy_mean)
+        verdict = decide_packed(rec, pts, coef, qr, st.sched, ws, st.cache, rng)
+        acc, s, w, ev = verdict.accept, verdict.size, verdict.looks, verdict.evaluations
+    if acc and st.cache:
+        commit_cache(pts, ws, s, n_exact, st.perm_rest, st.exact_buf, inside)
+    return Correction(acc, s, w, ev, inside)
+
+
+class ExactCorrection(NamedTuple):
+    """The outcome of an exact second stage (:func:`correct_exact`).
+
+    Attributes
+    ----------
+    accept : bool
+        The move is accepted.
+    prop : float
+        The proposal's log-likelihood, the chain's cached one if accepted.
+    """
+
+    accept: bool
+    prop: float
+
+
+@njit(cache=True)
+def correct_exact(
+    rec, zx: np.ndarray, zy: np.ndarray, q: Decision, cur: float, total: float
+) -> ExactCorrection:
+    """The second stage on the full data (correct step: exact delayed acceptance, or exact MH
+    once the guard switched the screen off): accept when
+    ``l(x*) - l(x) - P > M (psi - proxy_mean)``, ``cur = l(x)`` cached; ``M`` terms.
+    ``q.rng_bound`` is not used."""
+    m = zx.shape[0]
+    prop = loglik_sum(rec, zx, zy, q.xs0, q.xs1)
+    return ExactCorrection(prop - cur - total > m * (q.psi - q.proxy_mean), prop)
+
+
+@njit(cache=True)
+def audit_disagrees(
+    rec, zx: np.ndarray, zy: np.ndarray, q: Decision, total: float, accept: bool
+) -> bool:
+    """Does the subsampled decision ``accept`` differ from the exact one on the full data
+    (audit step)? The exact one is ``(l(x*) - l(x) - P) / M + proxy_mean > psi``; its ``2 M``
+    terms are not counted as cost."""
+    m = zx.shape[0]
+    full = loglik_sum(rec, zx, zy, q.xs0, q.xs1) - loglik_sum(rec, zx, zy, q.x0, q.x1)
+    return ((full - total) / m + q.proxy_mean > q.psi) != accept
+
+
+@njit(cache=True)
+def stratify(
+    rec, st: Stage2, sums: np.ndarray, e0: float, e1: float, tb: np.ndarray, budget: float,
+    cfg: ScreenConfig,
+) -> Split:
+    """Build the strata for the expansion point ``e`` (strata step, :func:`build_strata`): the
+    rows of ``st.pts`` and their cache entries are reordered, the rest's permutation reset,
+    and the rest's look schedule made. ``tb`` receives the per-point bounds; ``budget`` is the
+    mean number of points a second stage drew with the global bound since the expansion."""
+    m = st.pts.shape[0]
+    n_exact, rest_bound, ball = build_strata(
+        st.pts, st.ws.cache_gen, tb, sums, e0, e1, rec, st.bound, budget
+    )
+    st.perm_rest[: m - n_exact] = np.arange(m - n_exact)
+    ends, logs = look_schedule(m - n_exact, cfg.first_batch, cfg.gamma, cfg.delta, cfg.p)
+    return Split(True, n_exact, rest_bound, ball, Schedule(ends, logs))
+
+
 @njit(cache=True)
 def screened_scan(
     prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motion, chain: Chain, rec,
@@ -440,23 +631,19 @@ def screened_scan(
     pts = pack_points(rec, zx, zy)
     sums = np.zeros(5)
     coef = np.zeros(5)
-    ws = subsample_work(m, True)
-    cache_gen, prop_buf = ws.cache_gen, ws.prop_buf
     ends, logs = look_schedule(m, cfg.first_batch, cfg.gamma, cfg.delta, cfg.p)
     sched = Schedule(ends, logs)
+    st = Stage2(
+        pts, coef, subsample_work(m, True), sched, np.arange(m), np.empty(m), cfg.order,
+        bound, cfg.cache,
+    )
     tb = np.empty(m)
-    exact_buf = np.empty(m)
-    perm_rest = np.arange(m)
     stratified = cfg.strata and cfg.subsample and cfg.order == 2
     # The strata are rebuilt lazily after each expansion, once the second stages have drawn
     # M points under the global bound: an O(M) split then costs at most what it can save.
-    split = False  # strata built for the current expansion point
+    split = Split(False, 0, bound, 0.0, sched)  # active: built for the current expansion
     drawn = 0  # points drawn by second stages since the expansion, global bound only
     stages = 0  # the second stages that drew them
-    n_exact = 0
-    rest_bound = bound
-    ball = 0.0
-    sched_rest = sched
     walk = new_walk(prev.shape[1])
     x, xs = walk.x, walk.xs
     exact_stage2 = not cfg.subsample  # the guard sets it when it switches the screen off
@@ -504,7 +691,8 @@ def screened_scan(
             expand(rec, pts, e0, e1, sums)
             expansion_evaluations += m
             expansions += 1
-            split, drawn, stages = False, 0, 0
+            split = Split(False, split.n_exact, split.rest_bound, split.ball, split.sched)
+            drawn, stages = 0, 0
         for move in range(n_moves):
             kind = moves[move, 0]
             threshold = propose(kind, moves[move, 1], prev, motion, chol_prop, walk, rng)
@@ -522,64 +710,22 @@ def screened_scan(
                 s = 0
                 if passed:
                     passes[move] += 1
+                    q = Decision(x0, x1, xs0, xs1, psi, 0.0, proxy_mean)
                     if exact_stage2:
-                        prop = loglik_sum(rec, zx, zy, xs0, xs1)
+                        exact = correct_exact(rec, zx, zy, q, cur, total)
+                        acc, prop = exact.accept, exact.prop
                         evaluations += m
                         s = m
-                        acc = prop - cur - total > m * (psi - proxy_mean)
                     else:
-                        inside = split and (
-                            (x0 - e0) ** 2 + (x1 - e1) ** 2 <= ball * ball
-                            and (xs0 - e0) ** 2 + (xs1 - e1) ** 2 <= ball * ball
-                        )
-                        if inside:
-                            # Exact stratum, then the rest against the shifted threshold:
-                            # sum_E r + sum_rest r + M (proxy_mean - psi) > 0.
-                            r_bound = residual_range(
-                                cfg.order, rest_bound, x0, x1, xs0, xs1, e0, e1
-                            )
-                            q = Decision(x0, x1, xs0, xs1, psi, r_bound, proxy_mean)
-                            part = exact_stratum(
-                                rec, pts, coef, q, n_exact, ws, cfg.cache, exact_buf
-                            )
-                            shift, ev = part.shift, part.evaluations
-                            m_rest = m - n_exact
-                            if m_rest == 0:
-                                acc, s_rest, w = shift > 0.0, 0, 0
-                            else:
-                                ws_rest = SubsampleWork(
-                                    perm_rest[:m_rest], ws.uniforms, ws.cursor, ws.cache_val,
-                                    cache_gen[n_exact:], prop_buf, ws.rbuf,
-                                )
-                                q = Decision(x0, x1, xs0, xs1, 0.0, r_bound, shift / m_rest)
-                                verdict = decide_packed(
-                                    rec, pts[n_exact:], coef, q, sched_rest, ws_rest,
-                                    cfg.cache, rng,
-                                )
-                                acc, s_rest, w = verdict.accept, verdict.size, verdict.looks
-                                ev += verdict.evaluations
-                            s = n_exact + s_rest
-                        else:
-                            r_bound = residual_range(
-                                cfg.order, bound, x0, x1, xs0, xs1, e0, e1
-                            )
-                            q = Decision(x0, x1, xs0, xs1, psi, r_bound, proxy_mean)
-                            verdict = decide_packed(rec, pts, coef, q, sched, ws, cfg.cache, rng)
-                            acc, s, w = verdict.accept, verdict.size, verdict.looks
-                            ev = verdict.evaluations
+                        corr = correct_subsampled(rec, st, split, q, e0, e1, rng)
+                        acc, s = corr.accept, corr.size
+                        if not corr.inside:
                             drawn += s
                             stages += 1
-                        looks[it, move] = w
-                        evaluations += ev
-                        if cfg.audit:
-                            full = loglik_sum(rec, zx, zy, xs0, xs1) - loglik_sum(
-                                rec, zx, zy, x0, x1
-                            )
-                            if ((full - total) / m + proxy_mean > psi) != acc:
-                                disagreements[move] += 1
-                        if acc and cfg.cache:
-                            # The proposal's terms just computed are the new state's: keep them.
-                            commit_cache(pts, ws, s, n_exact, perm_rest, exact_buf, inside)
+                        looks[it, move] = corr.looks
+                        evaluations += corr.evaluations
+                        if cfg.audit and audit_disagrees(rec, zx, zy, q, total, acc):
+                            disagreements[move] += 1
                     sizes[it, move] = s
                     since += s
                     if screen and passed and it < check_at:
@@ -589,17 +735,9 @@ def screened_scan(
                 accepted[move] += 1
                 accept(kind, walk)
                 cur = prop
-        if stratified and not split and stages > 0 and drawn >= m:
-            n_exact, rest_bound, ball = build_strata(
-                pts, cache_gen, tb, sums, e0, e1, rec, bound, drawn / stages
-            )
-            perm_rest[: m - n_exact] = np.arange(m - n_exact)
-            ends_rest, logs_rest = look_schedule(
-                m - n_exact, cfg.first_batch, cfg.gamma, cfg.delta, cfg.p
-            )
-            sched_rest = Schedule(ends_rest, logs_rest)
+        if stratified and not split.active and stages > 0 and drawn >= m:
+            split = stratify(rec, st, sums, e0, e1, tb, drawn / stages, cfg)
             expansion_evaluations += m
-            split = True
         if it + 1 == check_at and screen and cfg.guard > 0.0 and stage2_guard(
             window_passes, window_accepts, cfg.guard
         ):
@@ -624,7 +762,8 @@ def screened_scan(
                 expansion_evaluations += m
                 expansions += 1
                 since = 0
-                split, drawn, stages = False, 0, 0
+                split = Split(False, split.n_exact, split.rest_bound, split.ball, split.sched)
+                drawn, stages = 0, 0
         else:
             kept[it - n_burn] = x
     return ScreenedScan(
