@@ -503,3 +503,31 @@ def test_start_at_draws_the_velocity_given_the_position():
     assert np.allclose(draws[:, 2:].mean(axis=0), mean, atol=5 * np.sqrt(cov.diagonal() / 2e4))
     # A sample variance from n draws has a relative sd of sqrt(2 / n) = 1 %.
     assert np.allclose(np.cov(draws[:, 2:], rowvar=False), cov, rtol=0.05, atol=0.01)
+
+
+def test_moves_are_rows_and_a_refinement_moves_only_its_block():
+    """Two target blocks through standard_scan (the likelihood sees block 0): a move list that
+    refines block 1 only never changes block 0, and the counters have one column per row."""
+    from smcmc.kernels.moves import ALL_BLOCKS, MOVE_JOINT, MOVE_REFINE, Chain, default_moves
+    from smcmc.kernels.smcmc import standard_scan
+    from smcmc.problem import _motion_matrices
+
+    sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=1), seed=3)
+    motion = _motion_matrices(sc.model, 1.0)
+    z = np.asarray(sc.scans[0])
+    zx, zy = np.ascontiguousarray(z[:, 0]), np.ascontiguousarray(z[:, 1])
+    prev = np.tile(sc.prior_mean, (50, 2, 1)) + np.random.default_rng(0).normal(0, 0.1, (50, 2, 4))
+    rec = sc.model.measurement.kernel_record
+    assert np.array_equal(
+        default_moves(2), [[MOVE_JOINT, ALL_BLOCKS], [MOVE_REFINE, 0], [MOVE_REFINE, 1]]
+    )
+    chain = Chain(200, 0, 0.1 * np.eye(4), np.array([[MOVE_REFINE, 1]]))
+    out = standard_scan(prev, zx, zy, motion, chain, rec, np.random.default_rng(1))
+    assert out.kept.shape == (200, 2, 4) and out.accepted.shape == (1,)
+    assert np.all(out.kept[:, 0] == out.kept[0, 0])  # block 0 stays where the start put it
+    assert len(np.unique(out.kept[:, 1, 0])) > 10  # block 1 moves (prior only: most accepted)
+    full = standard_scan(
+        prev, zx, zy, motion, chain._replace(moves=default_moves(2)), rec,
+        np.random.default_rng(1),
+    )
+    assert full.accepted.shape == (3,)
