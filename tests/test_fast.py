@@ -326,21 +326,21 @@ def one_scan():
 
 def _chains(problem, prev, kernel, zshift=0.0, n_chains=6, n_iter=3000, n_burn=500):
     """Posterior mean and sd of the position from independent chains on scan 1."""
+    from smcmc.kernels.moves import Chain, default_moves
     from smcmc.kernels.screened import ScreenConfig, screened_scan
     from smcmc.kernels.smcmc import standard_scan
+    from smcmc.problem import target_blocks
 
     meas = problem.model.measurement
-    a, chol_q, q_prec = problem.motion_matrices(1)
-    chol_prop = np.linalg.cholesky(0.01 * np.eye(4))
+    motion = problem.motion_matrices(1)
+    chain = Chain(n_iter, n_burn, np.linalg.cholesky(0.01 * np.eye(4)), default_moves(1))
+    prev = target_blocks(prev)
     zx, zy = problem.zx[1] + zshift, problem.zy[1]
     means, sds = [], []
     for c in range(n_chains):
         rng = np.random.default_rng(100 + c)
         if kernel == "standard":
-            kept = standard_scan(
-                prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, meas.kernel_record,
-                rng,
-            ).kept
+            kept = standard_scan(prev, zx, zy, motion, chain, meas.kernel_record, rng).kept
         else:
             cfg = ScreenConfig(
                 order=2, delayed=True, subsample=kernel == "fast", delta=0.1, gamma=1.2, p=2.0,
@@ -348,11 +348,11 @@ def _chains(problem, prev, kernel, zshift=0.0, n_chains=6, n_iter=3000, n_burn=5
                 cache=True, audit=False, guard=0.5,
             )
             kept = screened_scan(
-                prev, zx, zy, a, chol_q, q_prec, chol_prop, n_iter, n_burn, meas.kernel_record,
-                meas.third_derivative_bound, cfg, rng,
+                prev, zx, zy, motion, chain, meas.kernel_record, meas.third_derivative_bound,
+                cfg, rng,
             ).kept
-        means.append(kept[:, :2].mean(axis=0))
-        sds.append(kept[:, :2].std(axis=0))
+        means.append(kept[:, 0, :2].mean(axis=0))
+        sds.append(kept[:, 0, :2].std(axis=0))
     return np.array(means), np.array(sds)
 
 
@@ -483,17 +483,18 @@ def test_start_at_draws_the_velocity_given_the_position():
     from smcmc.kernels.moves import start_at
 
     model = smcmc.TrackingModel(smcmc.ConstantVelocity(dt=1.0, sigma_x=1.0))
-    a, chol_q, q_prec = _motion_matrices(model, 1.0)
-    prev = np.array([[0.0, 0.0, 1.0, -1.0]])
+    motion = _motion_matrices(model, 1.0)
+    a, chol_q = motion.a, motion.chol_q
+    prev = np.array([[[0.0, 0.0, 1.0, -1.0]]])
     e = np.array([1.5, -0.2])
     rng = np.random.default_rng(0)
-    xp, x = np.empty(4), np.empty(4)
+    xp, x = np.empty((1, 4)), np.empty((1, 4))
     draws = np.empty((20000, 4))
     for i in range(draws.shape[0]):
-        start_at(prev, a, chol_q, q_prec, e[0], e[1], rng, xp, x)
-        draws[i] = x
+        start_at(prev, motion, e[None, :], rng, xp, x)
+        draws[i] = x[0]
     q = chol_q @ chol_q.T
-    m = a @ prev[0]
+    m = a @ prev[0, 0]
     gain = q[2:, :2] @ np.linalg.inv(q[:2, :2])
     mean = m[2:] + gain @ (e - m[:2])
     cov = q[2:, 2:] - gain @ q[:2, 2:]
@@ -502,3 +503,31 @@ def test_start_at_draws_the_velocity_given_the_position():
     assert np.allclose(draws[:, 2:].mean(axis=0), mean, atol=5 * np.sqrt(cov.diagonal() / 2e4))
     # A sample variance from n draws has a relative sd of sqrt(2 / n) = 1 %.
     assert np.allclose(np.cov(draws[:, 2:], rowvar=False), cov, rtol=0.05, atol=0.01)
+
+
+def test_moves_are_rows_and_a_refinement_moves_only_its_block():
+    """Two target blocks through standard_scan (the likelihood sees block 0): a move list that
+    refines block 1 only never changes block 0, and the counters have one column per row."""
+    from smcmc.kernels.moves import ALL_BLOCKS, MOVE_JOINT, MOVE_REFINE, Chain, default_moves
+    from smcmc.kernels.smcmc import standard_scan
+    from smcmc.problem import _motion_matrices
+
+    sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=1), seed=3)
+    motion = _motion_matrices(sc.model, 1.0)
+    z = np.asarray(sc.scans[0])
+    zx, zy = np.ascontiguousarray(z[:, 0]), np.ascontiguousarray(z[:, 1])
+    prev = np.tile(sc.prior_mean, (50, 2, 1)) + np.random.default_rng(0).normal(0, 0.1, (50, 2, 4))
+    rec = sc.model.measurement.kernel_record
+    assert np.array_equal(
+        default_moves(2), [[MOVE_JOINT, ALL_BLOCKS], [MOVE_REFINE, 0], [MOVE_REFINE, 1]]
+    )
+    chain = Chain(200, 0, 0.1 * np.eye(4), np.array([[MOVE_REFINE, 1]]))
+    out = standard_scan(prev, zx, zy, motion, chain, rec, np.random.default_rng(1))
+    assert out.kept.shape == (200, 2, 4) and out.accepted.shape == (1,)
+    assert np.all(out.kept[:, 0] == out.kept[0, 0])  # block 0 stays where the start put it
+    assert len(np.unique(out.kept[:, 1, 0])) > 10  # block 1 moves (prior only: most accepted)
+    full = standard_scan(
+        prev, zx, zy, motion, chain._replace(moves=default_moves(2)), rec,
+        np.random.default_rng(1),
+    )
+    assert full.accepted.shape == (3,)
