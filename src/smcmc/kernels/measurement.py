@@ -114,8 +114,9 @@ def _bare(fn):
 
 
 #: Functions with a loop of their own are called as the model's own compiled (and cached)
-#: functions; the per-point ones are compiled into the kernel that calls them, where LLVM
-#: inlines them into its loops.
+#: functions; the per-point ones are inlined at numba IR level into the kernel loops that call
+#: them (``inline="always"`` below): called as functions, they made an expansion pass 3.5x
+#: slower (measured, 10^4 points).
 CALLED = {"loglik_sum": 5, "pack_points": 3}
 
 
@@ -167,17 +168,17 @@ def precision(rec):
 
 # One typer per function, with the stub's own parameters: numba checks that the typer, the stub
 # and the implementation it returns agree on them.
-@overload(log_term)
+@overload(log_term, inline="always")
 def _log_term(rec, i, dx, dy):
     return _implementation(rec, "log_term")
 
 
-@overload(row_log_term)
+@overload(row_log_term, inline="always")
 def _row_log_term(rec, row, dx, dy):
     return _implementation(rec, "row_log_term")
 
 
-@overload(grad_term)
+@overload(grad_term, inline="always")
 def _grad_term(rec, i, dx, dy):
     return _implementation(rec, "grad_term")
 
@@ -192,16 +193,16 @@ def _pack_points(rec, zx, zy):
     return _implementation(rec, "pack_points")
 
 
-@overload(expansion_row)
+@overload(expansion_row, inline="always")
 def _expansion_row(rec, row, dx, dy):
     return _implementation(rec, "expansion_row")
 
 
-@overload(point_bound)
+@overload(point_bound, inline="always")
 def _point_bound(rec, row, d, rho, scale):
     return _implementation(rec, "point_bound")
 
 
-@overload(precision)
+@overload(precision, inline="always")
 def _precision(rec):
     return _implementation(rec, "precision")

@@ -67,9 +67,10 @@ from smcmc.kernels.moves import (
     Chain,
     Motion,
     accept,
+    block_position,
     joint_draw,
+    keep,
     new_walk,
-    position,
     propose,
     start_at,
 )
@@ -675,7 +676,7 @@ def screened_scan(
         joint_draw(prev, motion, rng, walk.xprev, x, walk.work)
     cur = 0.0
     if exact_stage2:
-        p0, p1 = position(h, x[0])
+        p0, p1 = block_position(h, x, 0)
         cur = loglik_sum(rec, zx, zy, p0, p1)
         evaluations += m
     check_at = n_burn // 2  # the guard looks at the second stages of burn-in's first half
@@ -701,8 +702,8 @@ def screened_scan(
                 # No data: the likelihood ratio is 1 and the decision is the prior's.
                 acc = threshold < 0.0
             else:
-                x0, x1 = position(h, x[0])
-                xs0, xs1 = position(h, xs[0])
+                x0, x1 = block_position(h, x, 0)
+                xs0, xs1 = block_position(h, xs, 0)
                 move_coefficients(cfg.order, x0, x1, xs0, xs1, e0, e1, coef)
                 total = proxy_sum(sums, coef)
                 passed, psi, proxy_mean = screen_step(screen, total, threshold, m, rng)
@@ -744,11 +745,11 @@ def screened_scan(
             screen = False
             exact_stage2 = True
             guard_state = GUARD_STAGE2
-            p0, p1 = position(h, x[0])
+            p0, p1 = block_position(h, x, 0)
             cur = loglik_sum(rec, zx, zy, p0, p1)
             evaluations += m
         if it < n_burn:
-            p0, p1 = position(h, x[0])
+            p0, p1 = block_position(h, x, 0)
             if it >= half:
                 burn_sum0 += p0
                 burn_sum1 += p1
@@ -765,7 +766,7 @@ def screened_scan(
                 split = Split(False, split.n_exact, split.rest_bound, split.ball, split.sched)
                 drawn, stages = 0, 0
         else:
-            kept[it - n_burn] = x
+            keep(kept, it - n_burn, x)
     return ScreenedScan(
         kept, accepted, sizes, looks, passes, evaluations, expansion_evaluations, expansions,
         disagreements, guard_state, window_passes, window_accepts,

@@ -18,7 +18,9 @@ from smcmc.kernels.moves import (
     Chain,
     Motion,
     accept,
+    block_position,
     joint_draw,
+    keep,
     new_walk,
     position,
     predict,
@@ -148,14 +150,14 @@ def standard_scan(
     walk = new_walk(prev.shape[1])
     x, xs = walk.x, walk.xs
     joint_draw(prev, motion, rng, walk.xprev, x, walk.work)
-    p0, p1 = position(h, x[0])
+    p0, p1 = block_position(h, x, 0)
     cur = loglik_sum(rec, zx, zy, p0, p1)
     evaluations = m
     for it in range(n_iter):
         for mv in range(moves.shape[0]):
             kind = moves[mv, 0]
             threshold = propose(kind, moves[mv, 1], prev, motion, chol_prop, walk, rng)
-            p0, p1 = position(h, xs[0])
+            p0, p1 = block_position(h, xs, 0)
             prop = loglik_sum(rec, zx, zy, p0, p1)
             evaluations += m
             if prop - cur > threshold:
@@ -163,7 +165,7 @@ def standard_scan(
                 cur = prop
                 accepted[mv] += 1
         if it >= n_burn:
-            kept[it - n_burn] = x
+            keep(kept, it - n_burn, x)
     return StandardScan(kept, accepted, evaluations)
 
 
@@ -219,7 +221,7 @@ def subsampled_scan(
     joint_draw(prev, motion, rng, walk.xprev, x, walk.work)
     for it in range(n_iter):
         if it == n_burn and n_burn > 0:
-            e0, e1 = position(h, x[0])
+            e0, e1 = block_position(h, x, 0)
             expansion_gradients(rec, zx, zy, e0, e1, gx, gy, gstat)
             gradient_evaluations += m
         for move in range(n_moves):
@@ -229,8 +231,8 @@ def subsampled_scan(
                 # No data: the likelihood ratio is 1 and the decision is the prior's.
                 acc = threshold < 0.0
             else:
-                x0, x1 = position(h, x[0])
-                xs0, xs1 = position(h, xs[0])
+                x0, x1 = block_position(h, x, 0)
+                xs0, xs1 = block_position(h, xs, 0)
                 psi = threshold / m
                 r_bound = range_bound(
                     bound_mode, hess_bound, span, x0, x1, xs0, xs1, e0, e1, gstat[2], gstat[3]
@@ -255,7 +257,7 @@ def subsampled_scan(
                 accepted[move] += 1
                 accept(kind, walk)
         if it >= n_burn:
-            kept[it - n_burn] = x
+            keep(kept, it - n_burn, x)
     return SubsampledScan(
         kept, accepted, sizes, looks, evaluations, gradient_evaluations, disagreements
     )
