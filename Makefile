@@ -18,7 +18,7 @@ run: $(VENV)/.installed
 	$(BIN)/smcmc track --method subsampled --compare standard delayed --seed 1 --plot out/track.png
 
 test: $(VENV)/.installed
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks examples
 	$(BIN)/python -m pytest
 
 bench: $(VENV)/.installed
