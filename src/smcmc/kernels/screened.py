@@ -411,8 +411,9 @@ class Stage2(NamedTuple):
 
     Attributes
     ----------
-    pts : (M, 8) float64
-        The packed points (:func:`~smcmc.kernels.measurement.pack_points`); the strata step
+    pts : (M, W) float64
+        The packed points (:func:`~smcmc.kernels.measurement.pack_points`, ``W = 8`` for the
+        uniform model, more for a model with per-point constants); the strata step
         reorders their rows, and column ``CACHED`` holds the current state's terms.
     coef : (5,) float64
         The move's proxy coefficients (:func:`~smcmc.kernels.proxy.move_coefficients`).
