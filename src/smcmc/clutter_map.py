@@ -358,6 +358,20 @@ def _read_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return np.array(rows), extent
 
 
+def uniform_models_over(
+    lambda_target: float, meas_cov: np.ndarray, c_lo: float, c_hi: float
+) -> tuple[PoissonClutterLikelihood, ...]:
+    """Uniform models of intensities spread geometrically over ``[c_lo, c_hi]``, the two ends
+    exactly (one model when they are equal), each of area 1 so that ``c = lambda_C / A_C``
+    exactly: the bounds ``Y`` and ``T`` of a term whose clutter intensity may be anywhere in
+    the range are the largest of theirs (:attr:`MappedClutterLikelihood.hessian_bound`)."""
+    if c_lo == c_hi:
+        return (PoissonClutterLikelihood(lambda_target, c_lo, 1.0, meas_cov),)
+    cs = np.geomspace(c_lo, c_hi, KAPPA_GRID)
+    cs[0], cs[-1] = c_lo, c_hi
+    return tuple(PoissonClutterLikelihood(lambda_target, float(c), 1.0, meas_cov) for c in cs)
+
+
 @register_measurement_model
 @dataclass(frozen=True, eq=False)
 class MappedClutterLikelihood:
@@ -396,10 +410,6 @@ class MappedClutterLikelihood:
         object.__setattr__(self, "lambda_target", base.lambda_target)
         object.__setattr__(self, "meas_cov", base.meas_cov)
         object.__setattr__(self, "_base", base)
-
-    def _uniform(self, c: float) -> PoissonClutterLikelihood:
-        """The uniform model of intensity ``c`` (area 1, so ``c = lambda_C / A_C`` exactly)."""
-        return PoissonClutterLikelihood(self.lambda_target, c, 1.0, self.meas_cov)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, MappedClutterLikelihood):
@@ -457,12 +467,9 @@ class MappedClutterLikelihood:
     def _kappa_models(self) -> tuple[PoissonClutterLikelihood, ...]:
         """Uniform models at intensities spread geometrically over ``[c_min, c_max]``, the two
         ends exactly (one model for a constant map)."""
-        lo, hi = self.clutter_map.c_min, self.clutter_map.c_max
-        if lo == hi:
-            return (self._uniform(lo),)
-        cs = np.geomspace(lo, hi, KAPPA_GRID)
-        cs[0], cs[-1] = lo, hi
-        return tuple(self._uniform(float(c)) for c in cs)
+        return uniform_models_over(
+            self.lambda_target, self.meas_cov, self.clutter_map.c_min, self.clutter_map.c_max
+        )
 
     @cached_property
     def hessian_bound(self) -> float:
