@@ -130,5 +130,7 @@ def test_bad_bounds_input_is_refused_by_name(kwargs, match):
 def test_bad_terms_input_is_refused_by_name():
     with pytest.raises(ValueError, match="clutter must be finite and >= 0"):
         superposition_terms(np.zeros((2, 2)), np.zeros((1, 2)), 1.0, np.eye(2), -1.0)
+    with pytest.raises(ValueError, match="lambda_targets must be one rate or 2"):
+        superposition_terms(np.zeros((2, 2)), np.zeros((2, 2)), [1.0, 2.0, 3.0], np.eye(2), 1.0)
     with pytest.raises(ValueError, match="meas_covs must be"):
         superposition_terms(np.zeros((2, 2)), np.zeros((2, 2)), 1.0, np.eye(3), 1.0)

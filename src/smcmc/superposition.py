@@ -63,7 +63,11 @@ class SuperpositionTerms(NamedTuple):
 
 
 def _targets(lambda_targets, meas_covs, k: int) -> tuple[np.ndarray, np.ndarray]:
-    lam = np.broadcast_to(np.asarray(lambda_targets, dtype=float), (k,)).copy()
+    lam = np.asarray(lambda_targets, dtype=float)
+    if lam.shape not in ((), (k,)):
+        raise ValueError(f"lambda_targets must be one rate or {k}, one per target, got shape "
+                         f"{lam.shape}")
+    lam = np.broadcast_to(lam, (k,)).copy()
     for t in range(k):
         v.positive_float(f"lambda_targets[{t}]", lam[t])
     covs = np.asarray(meas_covs, dtype=float)
