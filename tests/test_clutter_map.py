@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 import smcmc
+from derivative_checks import cubic, directions, point_bounds_within_the_ball
 from smcmc import cli, filters
 from smcmc.clutter_map import ClutterMap, MappedClutterLikelihood
 from smcmc.kernels import clutter_map as kcm
 from smcmc.kernels import likelihood as lk
 from smcmc.kernels import measurement as km
-from smcmc.kernels import proxy as kp
 from smcmc.models import (
     PoissonClutterLikelihood,
     TrackingModel,
@@ -44,15 +44,6 @@ def _wide_map() -> ClutterMap:
 def wide():
     meas = MappedClutterLikelihood(50.0, _wide_map(), np.array([[1.0, 0.3], [0.3, 0.6]]))
     return meas, TrackingModel(measurement=meas)
-
-
-def _directions(n: int) -> np.ndarray:
-    a = np.linspace(0.0, np.pi, n, endpoint=False)
-    return np.column_stack([np.cos(a), np.sin(a)])
-
-
-def _cubic(tensors: np.ndarray, u: np.ndarray) -> np.ndarray:
-    return np.abs(np.einsum("iabc,ka,kb,kc->ik", tensors, u, u, u, optimize=True))
 
 
 def _grid_points(n: int, lo: float = -11.9, hi: float = 11.9) -> np.ndarray:
@@ -190,14 +181,14 @@ def test_hessian_and_third_derivative_bounds_hold_over_the_maps_range(wide):
     meas, model = wide
     assert meas.clutter_map.c_max / meas.clutter_map.c_min > 100.0  # >= 2 orders of magnitude
     z = _grid_points(241)  # step 0.1: far finer than the profiles' widths (~1 sd)
-    u = _directions(60)
+    u = directions(60)
     worst_h = worst_t = 0.0
     for x in ([-11.0, 0.0], [-8.0, 0.3], [-2.0, -1.0], [3.0, 2.0], [10.5, -0.5]):
         x = np.asarray(x)
         near = np.sum((z - x) ** 2, axis=1) < 81.0  # beyond 9 sd every weight is ~0
         pts = z[near]
         hs = np.linalg.norm(model.hessians(pts, x), ord=2, axis=(1, 2))
-        ts = _cubic(model.third_derivatives(pts, x), u).max(axis=1)
+        ts = cubic(model.third_derivatives(pts, x), u).max(axis=1)
         worst_h, worst_t = max(worst_h, hs.max()), max(worst_t, ts.max())
     assert worst_h <= meas.hessian_bound
     assert worst_t <= meas.third_derivative_bound
@@ -224,15 +215,8 @@ def test_point_bounds_cover_the_third_derivatives_within_the_ball(wide):
     rec = meas.scan_record(z[:, 0].copy(), z[:, 1].copy())
     pts = km.pack_points(rec, z[:, 0].copy(), z[:, 1].copy())
     e, radius = np.array([-4.1, 0.05]), 0.4
-    tb = np.empty(len(z))
     lam_max = float(np.linalg.eigvalsh(meas.precision)[-1])
-    kp.point_bounds(rec, pts, e[0], e[1], lam_max, radius, tb)
-    rng = np.random.default_rng(2)
-    u = _directions(60)
-    for _ in range(25):
-        ang, rad = rng.uniform(0, 2 * np.pi), radius * np.sqrt(rng.uniform())
-        xi = e + rad * np.array([np.cos(ang), np.sin(ang)])
-        assert np.all(_cubic(model.third_derivatives(z, xi), u).max(axis=1) <= tb)
+    tb = point_bounds_within_the_ball(model, rec, pts, z, e, radius, lam_max)
     assert np.median(tb) < meas.third_derivative_bound / 100
 
 

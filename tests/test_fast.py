@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import smcmc
+from derivative_checks import cubic, directions, point_bounds_within_the_ball
 from smcmc.kernels import proxy as kp
 from smcmc.kernels.likelihood import PACKED_WIDTH
 from smcmc.kernels.measurement import pack_points
@@ -18,16 +19,6 @@ MODELS = [
     PoissonClutterLikelihood(lambda_target=20.0, lambda_clutter=5000.0, clutter_area=100.0),
     PoissonClutterLikelihood(meas_cov=0.25 * np.eye(2)),
 ]
-
-
-def _directions(n: int) -> np.ndarray:
-    a = np.linspace(0.0, np.pi, n, endpoint=False)  # u and -u give opposite signs: half circle
-    return np.column_stack([np.cos(a), np.sin(a)])
-
-
-def _cubic(tensors: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """``|T_i[u, u, u]|`` for every tensor and direction: (M, n_directions)."""
-    return np.abs(np.einsum("iabc,ka,kb,kc->ik", tensors, u, u, u, optimize=True))
 
 
 def _tracking(meas: PoissonClutterLikelihood) -> TrackingModel:
@@ -61,7 +52,7 @@ def test_third_derivative_bound_holds_and_is_attained_on_a_dense_grid(meas):
     reach = 9.0 * np.sqrt(np.linalg.eigvalsh(meas.meas_cov)[-1])  # w(1-w) is < 1e-12 beyond
     g = np.linspace(-reach, reach, 301)
     offsets = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
-    vals = _cubic(model.third_derivatives(offsets, np.zeros(2)), _directions(90))
+    vals = cubic(model.third_derivatives(offsets, np.zeros(2)), directions(90))
     assert vals.max() <= bound
     # The bound is the supremum, not just an upper bound: the grid comes within 2% of it
     # (the grid step and the 2-degree direction step cost well under 1%).
@@ -82,15 +73,8 @@ def test_point_bounds_cover_the_third_derivatives_within_the_ball():
     z = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
     pts = pack_points(meas.kernel_record, z[:, 0].copy(), z[:, 1].copy())
     e, radius = np.array([0.1, -0.05]), 0.4
-    tb = np.empty(len(z))
     lam_max = float(np.linalg.eigvalsh(meas.precision)[-1])
-    kp.point_bounds(meas.kernel_record, pts, e[0], e[1], lam_max, radius, tb)
-    rng = np.random.default_rng(2)
-    u = _directions(60)
-    for _ in range(25):
-        ang, rad = rng.uniform(0, 2 * np.pi), radius * np.sqrt(rng.uniform())
-        xi = e + rad * np.array([np.cos(ang), np.sin(ang)])
-        assert np.all(_cubic(model.third_derivatives(z, xi), u).max(axis=1) <= tb)
+    tb = point_bounds_within_the_ball(model, meas.kernel_record, pts, z, e, radius, lam_max)
     # Useful, not just valid: most points' bounds are far below the global one.
     assert np.median(tb) < meas.third_derivative_bound / 100
 
