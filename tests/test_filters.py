@@ -343,6 +343,7 @@ def test_standard_result_layout_and_counts(small_scenario):
         seed=1,
         n_iter=n_iter,
         n_burn=n_burn,
+        index=False,
     )
     t = len(scans)
     m = np.array([len(z) for z in scans])
@@ -351,8 +352,8 @@ def test_standard_result_layout_and_counts(small_scenario):
     assert res.covariances.shape == (t, 4, 4)
     assert res.particles.shape == (t, n_iter - n_burn, 4)
     np.testing.assert_array_equal(res.n_points, m)
-    # Cached current log-likelihood: M_k evaluations per MH move, two moves per iteration, plus
-    # one for the chain's starting state.
+    # Cached current log-likelihood, no index: M_k evaluations per MH move, two moves per
+    # iteration, plus one for the chain's starting state.
     assert res.likelihood_evaluations == int(np.sum(m * (2 * n_iter + 1)))
     assert res.subsample_fraction == 1.0
     assert set(res.acceptance) == {"joint", "refine"}

@@ -161,3 +161,22 @@ class MultiTargetLikelihood:
 
 def _named(name: str, cov: np.ndarray) -> np.ndarray:
     return v.spd_matrix(name, cov, MEAS_DIM)
+
+
+def targets_record(meas, zx: np.ndarray, zy: np.ndarray, index: bool) -> kt.Targets:
+    """The :class:`~smcmc.kernels.targets.Targets` record of a scan under ``meas``: its own for
+    a :class:`MultiTargetLikelihood`, and for a one-target model (uniform clutter or a clutter
+    map) that of the same model as one target, so that the multi-target kernels (and their
+    index) serve one target too."""
+    if not isinstance(meas, MultiTargetLikelihood):
+        meas = _as_one_target(meas)
+    return meas.scan_record(zx, zy, index=index)
+
+
+def _as_one_target(meas) -> MultiTargetLikelihood:
+    cmap = getattr(meas, "clutter_map", None)
+    if cmap is not None:
+        return MultiTargetLikelihood([meas.lambda_target], meas.meas_cov, clutter_map=cmap)
+    return MultiTargetLikelihood(
+        [meas.lambda_target], meas.meas_cov, meas.lambda_clutter, meas.clutter_area
+    )

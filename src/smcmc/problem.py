@@ -37,6 +37,11 @@ class Problem:
     def n_points(self) -> np.ndarray:
         return np.array([z.shape[0] for z in self.zx], dtype=np.int64)
 
+    @property
+    def n_targets(self) -> int:
+        """``K``: 1, or the multi-target model's number of targets."""
+        return n_targets_of(self.model)
+
     def motion_matrices(self, k: int) -> Motion:
         """The kernels' :class:`~smcmc.kernels.moves.Motion` record of the interval before scan
         ``k`` (0-based): ``A``, ``chol(Q)``, ``Q^{-1}`` and the observation matrix ``H``."""
@@ -55,6 +60,33 @@ def _motion_matrices(model: TrackingModel, dt: float) -> Motion:
     a = model.motion.transition_matrix(dt)
     q = model.motion.noise_covariance(dt)
     return Motion(a, np.linalg.cholesky(q), np.linalg.inv(q), OBSERVATION)
+
+
+def n_targets_of(model: TrackingModel) -> int:
+    """``K`` of a model: its measurement model's ``n_targets`` (1 for the one-target ones)."""
+    return int(getattr(model.measurement, "n_targets", 1))
+
+
+def _prior(mean, cov, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The prior of ``x_0``: ``(4,)`` and ``(4, 4)`` for one target, ``(K, 4)`` and
+    ``(K, 4, 4)`` (one covariance for all targets allowed) for ``K``."""
+    if k == 1 and np.ndim(mean) == 1:
+        m = v.bounded_array("prior_mean", v.finite_array("prior_mean", mean, (STATE_DIM,)))
+        c = v.bounded_array("prior_cov", v.spd_matrix("prior_cov", cov, STATE_DIM))
+        return m, c
+    m = v.bounded_array("prior_mean", v.finite_array("prior_mean", mean, (k, STATE_DIM)))
+    c = np.asarray(cov, dtype=float)
+    if c.shape == (STATE_DIM, STATE_DIM):
+        c = np.broadcast_to(c, (k, STATE_DIM, STATE_DIM))
+    if c.shape != (k, STATE_DIM, STATE_DIM):
+        raise ValueError(
+            f"prior_cov must be (4, 4) or one per target, ({k}, 4, 4), got shape {c.shape}"
+        )
+    c = np.stack(
+        [v.bounded_array("prior_cov", v.spd_matrix(f"prior_cov[{t}]", c[t], STATE_DIM))
+         for t in range(k)]
+    )
+    return m, c
 
 
 def make_problem(scenario, scans, model, prior_mean, prior_cov, truth, times) -> Problem:
@@ -102,10 +134,11 @@ def make_problem(scenario, scans, model, prior_mean, prior_cov, truth, times) ->
         zx.append(np.ascontiguousarray(pts[:, 0]))
         zy.append(np.ascontiguousarray(pts[:, 1]))
     n = len(scans)
-    mean = v.bounded_array("prior_mean", v.finite_array("prior_mean", prior_mean, (STATE_DIM,)))
-    cov = v.bounded_array("prior_cov", v.spd_matrix("prior_cov", prior_cov, STATE_DIM))
+    k = n_targets_of(model)
+    mean, cov = _prior(prior_mean, prior_cov, k)
     if truth is not None:
-        truth = v.finite_array("truth", truth, (n, STATE_DIM))
+        shape = (n, STATE_DIM) if k == 1 and np.ndim(truth) == 2 else (n, k, STATE_DIM)
+        truth = v.finite_array("truth", truth, shape)
     dts = np.full(n, model.motion.dt)
     if times is not None:
         t = v.finite_array("times", times, (n,))
@@ -118,7 +151,8 @@ def make_problem(scenario, scans, model, prior_mean, prior_cov, truth, times) ->
     # The model's constants and bounds are cached on first use and cost a scipy search: derive
     # them here, so that a run's seconds are the filtering's alone.
     meas = model.measurement
-    _ = meas.hessian_bound, meas.third_derivative_bound
+    if hasattr(meas, "hessian_bound"):
+        _ = meas.hessian_bound, meas.third_derivative_bound
     records = []
     for k, (x, y) in enumerate(zip(zx, zy, strict=True)):
         try:
@@ -133,10 +167,20 @@ def initial_particles(problem: Problem, base: np.random.SeedSequence, n: int) ->
     """``n`` draws from the prior of ``x_0``, on their own seed stream: ``(n, 4)``, one target
     (:func:`target_blocks` gives the kernels' layout)."""
     rng = seeds.generator(base, seeds.INIT)
-    return rng.multivariate_normal(problem.prior_mean, problem.prior_cov, size=n, method="cholesky")
+    if problem.prior_mean.ndim == 1:
+        return rng.multivariate_normal(
+            problem.prior_mean, problem.prior_cov, size=n, method="cholesky"
+        )
+    # K targets, independent a priori: (n, K, 4), target by target from the same stream.
+    return np.stack(
+        [rng.multivariate_normal(m, c, size=n, method="cholesky")
+         for m, c in zip(problem.prior_mean, problem.prior_cov, strict=True)],
+        axis=1,
+    )
 
 
 
 def target_blocks(particles: np.ndarray) -> np.ndarray:
-    """The kernels' layout of one target's particles: ``(n, 4)`` as an ``(n, 1, 4)`` view."""
-    return particles.reshape(particles.shape[0], 1, STATE_DIM)
+    """The kernels' layout of the particles: one target's ``(n, 4)`` as an ``(n, 1, 4)`` view;
+    ``(n, K, 4)`` as it is."""
+    return particles.reshape(particles.shape[0], -1, STATE_DIM)

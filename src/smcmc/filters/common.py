@@ -27,6 +27,11 @@ PROPOSAL_COV = Option(
 
 
 def _sample_moments(kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and covariance of samples ``(n, 4)``; of ``(n, K, 4)``, per target ``(K, 4)`` and
+    ``(K, 4, 4)``."""
+    if kept.ndim == 3:
+        moments = [_sample_moments(kept[:, t]) for t in range(kept.shape[1])]
+        return np.stack([m for m, _ in moments]), np.stack([c for _, c in moments])
     if kept.shape[0] < 2:  # one kept sample: no spread to estimate
         return kept.mean(axis=0), np.zeros((STATE_DIM, STATE_DIM))
     return kept.mean(axis=0), np.cov(kept, rowvar=False)
@@ -36,22 +41,24 @@ def _chain(problem: Problem, base, n_keep: int, scan: Callable, tick) -> tuple:
     """The outer loop of Algorithm 1, shared by the MCMC runners.
 
     ``scan(k, prev, motion, rng)`` runs scan ``k`` from the particles ``prev`` (the kernels'
-    layout, ``(n, 1, 4)``: one target block) with the interval's
-    :class:`~smcmc.kernels.moves.Motion` and returns a kernel's result record (a NamedTuple
-    with a ``kept`` field); the kept samples become the next scan's particles, and their
-    ``(n, 4)`` view the public ones. Returns the particles, the estimates, the covariances and
-    a dict of every other field stacked over the scans (``(T, ...)`` arrays), by field name.
+    layout, ``(n, K, 4)``) with the interval's :class:`~smcmc.kernels.moves.Motion` and returns
+    a kernel's result record (a NamedTuple with a ``kept`` field); the kept samples become the
+    next scan's particles. The public ones are ``(n, 4)`` for one target (a view of the
+    kernels' ``(n, 1, 4)``) and ``(n, K, 4)`` for ``K``. Returns the particles, the estimates,
+    the covariances (per target for ``K``) and a dict of every other field stacked over the
+    scans (``(T, ...)`` arrays), by field name.
     """
     t = problem.n_steps
-    particles = np.empty((t, n_keep, STATE_DIM))
-    est = np.empty((t, STATE_DIM))
-    covs = np.empty((t, STATE_DIM, STATE_DIM))
+    blocks = () if problem.prior_mean.ndim == 1 else (problem.n_targets,)
+    particles = np.empty((t, n_keep, *blocks, STATE_DIM))
+    est = np.empty((t, *blocks, STATE_DIM))
+    covs = np.empty((t, *blocks, STATE_DIM, STATE_DIM))
     outs = []
     prev = target_blocks(initial_particles(problem, base, n_keep))
     for k in range(t):
         res = scan(k, prev, problem.motion_matrices(k), seeds.generator(base, seeds.SCAN, k))
         prev = res.kept
-        particles[k] = kept = prev.reshape(n_keep, STATE_DIM)
+        particles[k] = kept = prev.reshape(n_keep, *blocks, STATE_DIM)
         est[k], covs[k] = _sample_moments(kept)
         outs.append(res)
         tick(k + 1)
@@ -60,11 +67,12 @@ def _chain(problem: Problem, base, n_keep: int, scan: Callable, tick) -> tuple:
     return particles, est, covs, counters
 
 
-def chain_settings(n_iter: int, n_burn: int, opts: dict) -> Chain:
+def chain_settings(n_iter: int, n_burn: int, opts: dict, moves: np.ndarray | None = None) -> Chain:
     """The kernels' :class:`~smcmc.kernels.moves.Chain` record: ``N``, ``N_burn``,
-    ``chol(Sigma_q)`` of the refinement proposal (option ``proposal_cov``) and Algorithm 1's
-    move list for one target (a joint draw, then a refinement)."""
-    return Chain(n_iter, n_burn, np.linalg.cholesky(opts["proposal_cov"]), default_moves(1))
+    ``chol(Sigma_q)`` of the refinement proposal (option ``proposal_cov``) and the move list,
+    by default Algorithm 1's for one target (a joint draw, then a refinement)."""
+    moves = default_moves(1) if moves is None else moves
+    return Chain(n_iter, n_burn, np.linalg.cholesky(opts["proposal_cov"]), moves)
 
 
 def _acceptance(accepted: np.ndarray, n_iter: int) -> dict[str, float]:
