@@ -1,20 +1,31 @@
 """``method="delayed"``: exact delayed acceptance, the surrogate screen of ``variant="fast"``
-with the correction on the full data."""
+with the correction on the full data; with several targets, the per-target screen of
+:mod:`smcmc.kernels.multidelayed` with the correction on the indexed points."""
 
 from __future__ import annotations
 
+import dataclasses
+
 from smcmc.filters.common import PROPOSAL_COV
+from smcmc.filters.multitarget import INDEX, MOVES, is_multi, run_multi
 from smcmc.filters.registry import register
 from smcmc.filters.screened import GUARD, KAPPA, NEWTON, ORDER, RHO, SETTLE, _run_screened
 from smcmc.kernels.screened import ScreenConfig
 from smcmc.problem import Problem
 
+#: With one target the screen's own exactly summed stratum and far-point shortcut serve the
+#: correction; the index applies to the multi-target kernel.
+MULTI_INDEX = dataclasses.replace(INDEX, help="with several targets: " + INDEX.help)
+
 
 @register(
-    "delayed", (PROPOSAL_COV, ORDER, NEWTON, KAPPA, RHO, SETTLE, GUARD),
-    summary="exact delayed acceptance: the fast variant's screen, the correction on all points",
+    "delayed", (PROPOSAL_COV, ORDER, NEWTON, KAPPA, RHO, SETTLE, GUARD, MULTI_INDEX, MOVES),
+    summary="exact delayed acceptance: the fast variant's screen, the correction on all points "
+    "(several targets: per-target screen, correction on the indexed points)",
 )
 def _run_delayed(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
+    if is_multi(problem):
+        return run_multi(problem, base, n_iter, n_burn, opts, tick, delayed=True)
     cfg = ScreenConfig(
         order=opts["order"], delayed=True, subsample=False, delta=0.5, gamma=2.0, p=2.0,
         first_batch=1, newton=opts["newton"], kappa=opts["kappa"], rho=opts["rho"],

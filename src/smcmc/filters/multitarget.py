@@ -1,0 +1,69 @@
+"""The runners of several targets: the standard sampler and exact delayed acceptance on the
+multi-target kernels (:mod:`smcmc.kernels.multitarget`, :mod:`smcmc.kernels.multidelayed`), with
+the spatial index and the move mix as options. One target runs here too when the standard
+sampler uses the index."""
+
+from __future__ import annotations
+
+from smcmc.filters.common import _chain, chain_settings
+from smcmc.kernels.multidelayed import multi_delayed_scan
+from smcmc.kernels.multitarget import (
+    MIXES,
+    acceptance_by_kind,
+    multi_standard_scan,
+    target_moves,
+)
+from smcmc.multitarget import targets_record
+from smcmc.options import Option
+from smcmc.problem import Problem
+
+INDEX = Option(
+    "index", "bool", True,
+    "spatial index: a move visits only the points within the cut-off of the moved target's "
+    "current or proposed position, beyond which no term changes by more than the sum's "
+    "rounding (the decisions of the full sums); False sums over every point",
+)
+MOVES = Option(
+    "moves", "choice", "per-target",
+    "move mix with several targets: 'per-target' (all-block, per-target joint draws and "
+    "refinements; previous posterior as the product of the stored per-target marginals) or "
+    "'joint' (all-block draws from the stored joint particles and refinements)",
+    choices=MIXES,
+)
+
+
+def run_multi(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick,
+              delayed: bool) -> dict:
+    """The standard sampler (``delayed=False``) or exact delayed acceptance on the multi-target
+    kernels; options ``proposal_cov``, ``index``, ``moves``."""
+    moves = target_moves(problem.n_targets, opts["moves"])
+    chain = chain_settings(n_iter, n_burn, opts, moves)
+    meas = problem.model.measurement
+    kernel = multi_delayed_scan if delayed else multi_standard_scan
+
+    def scan(k, prev, motion, rng):
+        zx, zy = problem.zx[k], problem.zy[k]
+        return kernel(prev, zx, zy, motion, chain, targets_record(meas, zx, zy, opts["index"]),
+                      rng)
+
+    particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)
+    out = {
+        "estimates": est,
+        "covariances": covs,
+        "particles": particles,
+        "evaluations": int(c["evaluations"].sum()),
+        "acceptance": acceptance_by_kind(c["accepted"], moves, n_iter),
+    }
+    if delayed:
+        screened = c["screened"].sum()
+        out["diagnostics"] = {
+            "screen_pass_fraction": float(screened / (n_iter * problem.n_steps * len(moves))),
+            "stage2_acceptance": float(c["accepted"].sum() / max(screened, 1)),
+        }
+    return out
+
+
+def is_multi(problem: Problem) -> bool:
+    """Whether the problem's model is a multi-target one (any ``K``)."""
+    return hasattr(problem.model.measurement, "n_targets")
+

@@ -1,0 +1,296 @@
+"""One scan of exact delayed acceptance for ``K`` targets: a second-order surrogate screens
+every move, and only the moves it lets through pay for the exact ratio on the indexed points.
+
+**The surrogate.** The log-likelihood is expanded to second order in the targets' positions
+``p = (p_1, ..., p_K)`` at an expansion point ``p^``:
+``L~(p) = L(p^) + sum_t g_t . d_t + 1/2 sum_{t,s} d_t^T H_ts d_s``, ``d_t = p_t - p^_t``, with
+the superposition's gradient ``g_t = sum_i w_it Sigma_t^{-1}(z_i - p^_t)`` and Hessian blocks
+``H_tt = sum_i w_it (1 - w_it) g_it g_it^T - w_it Sigma_t^{-1}`` and, for ``t != s``,
+``H_ts = -sum_i w_it w_is g_it g_is^T`` (:mod:`smcmc.superposition`), non-zero only where two
+targets share points. A move of target ``t`` changes ``L~`` by
+``g_t . (d'_t - d_t) + 1/2 (d'_t^T H_tt d'_t - d_t^T H_tt d_t) + (d'_t - d_t)^T sum_{s != t}
+H_ts d_s``: ``O(K)``, the cross terms carrying the blocks that are not at the expansion point.
+
+**Delayed acceptance** (Christen & Fox 2005). Stage 1 accepts with ``min(1, e^{dL~} prior
+and proposal terms)``, that is when ``dL~`` exceeds the move's threshold; stage 2 with
+``min(1, e^{dL - dL~})``, ``dL`` the exact ratio (:mod:`smcmc.kernels.multitarget`, with its
+cache and index). The chain is exactly invariant for the same target as the standard sampler's;
+the surrogate only decides how often stage 2 is paid for.
+
+**The expansion point** is the mode of each target's position given the others, under the
+likelihood and the Gaussian predictive ``N(H A mean_t, H (A C_t A^T + Q) H^T)`` of its stored
+particles (``C_t`` their covariance): Newton steps, target by target, each step kept only if it
+raises that log posterior (halved otherwise). The chain starts there
+(:func:`smcmc.kernels.moves.start_at`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from smcmc.kernels.grid import union_cells
+from smcmc.kernels.moves import Chain, Motion, block_position, keep, new_walk, start_at
+from smcmc.kernels.multitarget import (
+    Cache,
+    accept_move,
+    commit_move,
+    commit_one,
+    is_all_block,
+    move_ratio,
+    one_target_ratio,
+    propose_move,
+    scan_grid,
+    start_cache,
+)
+from smcmc.kernels.targets import Targets
+
+#: Newton sweeps over the targets, Newton steps per target per sweep, and step halvings.
+SWEEPS, STEPS, HALVINGS = 3, 4, 6
+
+
+class MultiDelayedScan(NamedTuple):
+    """What :func:`multi_delayed_scan` returns for one scan.
+
+    Attributes
+    ----------
+    kept : (N - N_burn, K, 4) float64
+    accepted : (n_moves,) int64
+        Moves accepted (both stages).
+    screened : (n_moves,) int64
+        Moves that passed stage 1, so that stage 2 computed their exact ratio.
+    evaluations : int
+        Terms ``log S'_i`` computed (the mode search's included).
+    """
+
+    kept: np.ndarray
+    accepted: np.ndarray
+    screened: np.ndarray
+    evaluations: int
+
+
+@njit(inline="always")
+def _expansion_block(rec: Targets, grid, cache: Cache, pos: np.ndarray, t: int,
+                     cells: np.ndarray, g: np.ndarray, hess: np.ndarray, cross: bool) -> int:
+    """Add target ``t``'s gradient to ``g[t]`` and its Hessian row blocks to ``hess`` (2K, 2K)
+    (only ``H_tt`` unless ``cross``) at the cache's state, whose positions are ``pos`` (K, 2).
+    Returns the points visited."""
+    k = pos.shape[0]
+    n = union_cells(grid, pos[t, 0], pos[t, 1], pos[t, 0], pos[t, 1], rec.radius[t], cells)
+    p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
+    visited = 0
+    for ci in range(n):
+        j = cells[ci]
+        lo, hi = grid.start[j], grid.start[j + 1]
+        visited += hi - lo
+        for p in range(lo, hi):
+            ut = cache.u[t, p]
+            if ut == 0.0:
+                continue
+            w = ut / cache.s[p]
+            dx, dy = cache.zx[p] - pos[t, 0], cache.zy[p] - pos[t, 1]
+            gx, gy = p00 * dx + p01 * dy, p01 * dx + p11 * dy
+            g[t, 0] += w * gx
+            g[t, 1] += w * gy
+            b = w * (1.0 - w)
+            a = 2 * t
+            hess[a, a] += b * gx * gx - w * p00
+            hess[a, a + 1] += b * gx * gy - w * p01
+            hess[a + 1, a] += b * gy * gx - w * p01
+            hess[a + 1, a + 1] += b * gy * gy - w * p11
+            if cross:
+                for s in range(k):
+                    us = cache.u[s, p]
+                    if s == t or us == 0.0:
+                        continue
+                    ws = us / cache.s[p]
+                    ex, ey = cache.zx[p] - pos[s, 0], cache.zy[p] - pos[s, 1]
+                    hx = rec.prec[s, 0] * ex + rec.prec[s, 1] * ey
+                    hy = rec.prec[s, 1] * ex + rec.prec[s, 2] * ey
+                    c = 2 * s
+                    hess[a, c] -= w * ws * gx * hx
+                    hess[a, c + 1] -= w * ws * gx * hy
+                    hess[a + 1, c] -= w * ws * gy * hx
+                    hess[a + 1, c + 1] -= w * ws * gy * hy
+    return visited
+
+
+@njit(inline="always")
+def _predictive(prev: np.ndarray, motion: Motion, t: int) -> tuple:
+    """Mean ``(m0, m1)`` and precision ``(v00, v01, v11)`` of the predictive of target ``t``'s
+    position from its stored particles: ``N(H A mean, H (A C A^T + Q) H^T)``."""
+    n = prev.shape[0]
+    a, h = motion.a, motion.h
+    mean = np.zeros(4)
+    for j in range(n):
+        for r in range(4):
+            mean[r] += prev[j, t, r]
+    mean /= n
+    cov = np.zeros((4, 4))
+    for j in range(n):
+        for r in range(4):
+            for c in range(4):
+                cov[r, c] += (prev[j, t, r] - mean[r]) * (prev[j, t, c] - mean[c])
+    cov /= max(n - 1, 1)
+    q = motion.chol_q @ motion.chol_q.T
+    ha = h @ a
+    m = ha @ mean
+    v = ha @ cov @ ha.T + h @ q @ h.T
+    det = v[0, 0] * v[1, 1] - v[0, 1] * v[1, 0]
+    return m[0], m[1], v[1, 1] / det, -v[0, 1] / det, v[0, 0] / det
+
+
+@njit(cache=True)
+def mode_search(rec: Targets, grid, cache: Cache, prev: np.ndarray, motion: Motion,
+                pos: np.ndarray) -> int:
+    """Move the cache's state to the mode of every target's position given the others (module
+    docstring), starting from ``pos`` (K, 2), which it overwrites. Returns the points
+    visited."""
+    k = pos.shape[0]
+    g = np.zeros((k, 2))
+    hess = np.zeros((2 * k, 2 * k))
+    cells = np.empty(18, dtype=np.int64)
+    visited = 0
+    for _ in range(SWEEPS):
+        for t in range(k):
+            m0, m1, v00, v01, v11 = _predictive(prev, motion, t)
+            for _step in range(STEPS):
+                g[t, 0] = g[t, 1] = 0.0
+                hess[2 * t, 2 * t] = hess[2 * t, 2 * t + 1] = 0.0
+                hess[2 * t + 1, 2 * t] = hess[2 * t + 1, 2 * t + 1] = 0.0
+                visited += _expansion_block(rec, grid, cache, pos, t, cells, g, hess, False)
+                d0, d1 = pos[t, 0] - m0, pos[t, 1] - m1
+                gr0 = g[t, 0] - (v00 * d0 + v01 * d1)
+                gr1 = g[t, 1] - (v01 * d0 + v11 * d1)
+                a00 = hess[2 * t, 2 * t] - v00
+                a01 = hess[2 * t, 2 * t + 1] - v01
+                a11 = hess[2 * t + 1, 2 * t + 1] - v11
+                det = a00 * a11 - a01 * a01
+                if a00 < 0.0 and det > 0.0:
+                    s0 = -(a11 * gr0 - a01 * gr1) / det
+                    s1 = -(-a01 * gr0 + a00 * gr1) / det
+                else:
+                    # Not concave here: a step along the gradient, scaled by the predictive.
+                    vdet = v00 * v11 - v01 * v01
+                    s0 = (v11 * gr0 - v01 * gr1) / vdet
+                    s1 = (-v01 * gr0 + v00 * gr1) / vdet
+                moved = False
+                for _half in range(HALVINGS):
+                    n0, n1 = pos[t, 0] + s0, pos[t, 1] + s1
+                    ratio, n, vis = one_target_ratio(rec, grid, cache, t, pos[t, 0], pos[t, 1],
+                                                     n0, n1)
+                    visited += vis
+                    e0, e1 = n0 - m0, n1 - m1
+                    prior = -0.5 * (v00 * (e0 * e0 - d0 * d0) + 2.0 * v01 * (e0 * e1 - d0 * d1)
+                                    + v11 * (e1 * e1 - d1 * d1))
+                    if ratio + prior > 0.0:
+                        commit_one(grid, cache, t, n)
+                        pos[t, 0], pos[t, 1] = n0, n1
+                        moved = True
+                        break
+                    s0 *= 0.5
+                    s1 *= 0.5
+                if not moved:
+                    break
+    return visited
+
+
+@njit(inline="always")
+def _surrogate_change(kind: int, t: int, g: np.ndarray, hess: np.ndarray, d: np.ndarray,
+                      dn: np.ndarray) -> float:
+    """``L~(p') - L~(p)`` for the deviations ``d`` (current) and ``dn`` (proposal) from the
+    expansion point, both (2K,): the move's block only, or all of them."""
+    k2 = d.shape[0]
+    if is_all_block(kind):
+        out = 0.0
+        for a in range(k2):
+            out += g[a // 2, a % 2] * (dn[a] - d[a])
+            for b in range(k2):
+                out += 0.5 * hess[a, b] * (dn[a] * dn[b] - d[a] * d[b])
+        return out
+    a0 = 2 * t
+    e0, e1 = dn[a0] - d[a0], dn[a0 + 1] - d[a0 + 1]
+    out = g[t, 0] * e0 + g[t, 1] * e1
+    out += 0.5 * (hess[a0, a0] * (dn[a0] ** 2 - d[a0] ** 2)
+                  + 2.0 * hess[a0, a0 + 1] * (dn[a0] * dn[a0 + 1] - d[a0] * d[a0 + 1])
+                  + hess[a0 + 1, a0 + 1] * (dn[a0 + 1] ** 2 - d[a0 + 1] ** 2))
+    for b in range(k2):
+        if b // 2 != t:
+            out += (e0 * hess[a0, b] + e1 * hess[a0 + 1, b]) * d[b]
+    return out
+
+
+@njit(cache=True)
+def multi_delayed_scan(
+    prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motion, chain: Chain,
+    rec: Targets, rng,
+) -> MultiDelayedScan:
+    """Run the ``N = n_iter`` iterations of one scan for ``K`` targets with exact delayed
+    acceptance (module docstring).
+
+    Parameters
+    ----------
+    prev, zx, zy, motion, chain, rec, rng :
+        as :func:`smcmc.kernels.multitarget.multi_standard_scan`.
+
+    Returns
+    -------
+    MultiDelayedScan
+    """
+    n_iter, n_burn, chol_prop, moves = chain.n_iter, chain.n_burn, chain.chol_prop, chain.moves
+    h = motion.h
+    k = prev.shape[1]
+    n_moves = moves.shape[0]
+    kept = np.empty((n_iter - n_burn, k, 4))
+    accepted = np.zeros(n_moves, dtype=np.int64)
+    screened = np.zeros(n_moves, dtype=np.int64)
+    walk = new_walk(k)
+    # The search starts at the predicted positions: the chain's cache is built there first.
+    start = np.empty((k, 4))
+    pos = np.empty((k, 2))
+    for t in range(k):
+        m0, m1, _, _, _ = _predictive(prev, motion, t)
+        pos[t, 0], pos[t, 1] = m0, m1
+        start[t, 0], start[t, 1], start[t, 2], start[t, 3] = m0, m1, 0.0, 0.0
+    grid = scan_grid(rec, zx, zy)
+    cache, _ = start_cache(rec, zx, zy, grid, start, h)
+    evaluations = zx.shape[0]
+    evaluations += mode_search(rec, grid, cache, prev, motion, pos)
+    start_at(prev, motion, pos, rng, walk.xprev, walk.x)
+    g = np.zeros((k, 2))
+    hess = np.zeros((2 * k, 2 * k))
+    cells = np.empty(18, dtype=np.int64)
+    for t in range(k):
+        evaluations += _expansion_block(rec, grid, cache, pos, t, cells, g, hess, True)
+    d = np.zeros(2 * k)
+    dn = np.zeros(2 * k)
+    gen = 0
+    for it in range(n_iter):
+        for mv in range(n_moves):
+            kind, t = moves[mv, 0], moves[mv, 1]
+            threshold = propose_move(kind, t, prev, motion, chol_prop, walk, rng)
+            for b in range(k):
+                if is_all_block(kind) or b == t:
+                    q0, q1 = block_position(h, walk.xs, b)
+                    dn[2 * b], dn[2 * b + 1] = q0 - pos[b, 0], q1 - pos[b, 1]
+                else:
+                    dn[2 * b], dn[2 * b + 1] = d[2 * b], d[2 * b + 1]
+            approx = _surrogate_change(kind, t, g, hess, d, dn)
+            if not approx > threshold:
+                continue
+            screened[mv] += 1
+            log_u2 = np.log(rng.random())
+            gen += 1
+            ratio, n, visited = move_ratio(rec, grid, cache, kind, t, walk, h, gen)
+            evaluations += visited
+            if ratio - approx > log_u2:
+                commit_move(grid, cache, kind, t, n)
+                accept_move(kind, t, walk)
+                for b in range(2 * k):
+                    d[b] = dn[b]
+                accepted[mv] += 1
+        if it >= n_burn:
+            keep(kept, it - n_burn, walk.x)
+    return MultiDelayedScan(kept, accepted, screened, evaluations)
