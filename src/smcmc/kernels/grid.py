@@ -45,12 +45,11 @@ def build_grid(zx: np.ndarray, zy: np.ndarray, width: float) -> Grid:
     nx, ny = 1, 1
     if math.isfinite(width) and width > 0.0:
         cap = max(CELLS_PER_POINT * m, 1)
-        while True:
-            nx = int((x1 - x0) / cell) + 1
-            ny = int((y1 - y0) / cell) + 1
-            if nx * ny <= cap:
-                break
+        # Counted in floating point first: a far outlier would overflow integer counts.
+        while ((x1 - x0) / cell + 1.0) * ((y1 - y0) / cell + 1.0) > cap:
             cell *= 2.0
+        nx = int((x1 - x0) / cell) + 1
+        ny = int((y1 - y0) / cell) + 1
     else:
         cell = math.inf
     start = np.zeros(nx * ny + 1, dtype=np.int64)
