@@ -408,9 +408,92 @@ def _add_simulate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--truth-out",
         metavar="FILE",
-        help="also write the true states (columns scan,x,y,vx,vy) to this .csv or .parquet",
+        help="also write the true states (columns scan,x,y,vx,vy; with several targets "
+        "scan,target,x,y,vx,vy) to this .csv or .parquet",
     )
     _add_scenario_arguments(parser)
+    from smcmc.presets import PRESETS
+
+    group = parser.add_argument_group(
+        "several targets", "the superposition of K targets' points and the clutter"
+    )
+    group.add_argument(
+        "--preset",
+        choices=tuple(PRESETS),
+        default=None,
+        help="; ".join(f"{name}: {text}" for name, text in PRESETS.items())
+        + ". The other scenario options override the preset's (paper) values; --initial-state "
+        "does not apply (the preset places the targets); the swarm's layout is drawn from "
+        "--seed",
+    )
+    group.add_argument(
+        "--targets",
+        dest="n_targets",
+        type=int,
+        default=None,
+        metavar="K",
+        help="number of targets K (default: 1; parallel 2, swarm 10, crossing exactly 2); "
+        "K > 1 needs --preset parallel or swarm, which place the targets",
+    )
+    group.add_argument(
+        "--separation",
+        type=float,
+        default=None,
+        metavar="S",
+        help="parallel: distance of neighbouring targets in measurement sds (default: 2)",
+    )
+    group.add_argument(
+        "--angle",
+        type=float,
+        default=None,
+        metavar="DEG",
+        help="crossing: angle between the two tracks in degrees, in (0, 180] (default: 60)",
+    )
+
+
+#: Preset keywords whose errors name them, as the flags that give them.
+_PRESET_FLAGS = {"n_targets": "--targets", "separation": "--separation", "angle": "--angle"}
+
+
+def _simulate_config(args: argparse.Namespace) -> smcmc.ScenarioConfig:
+    """The scenario of ``simulate``: a preset with the options given, or the options alone."""
+    given = _scenario_given(args)
+    only = {"separation": "parallel", "angle": "crossing"}
+    for name, preset in only.items():
+        if getattr(args, name) is not None and args.preset != preset:
+            raise ValueError(f"--{name}: applies only with --preset {preset}")
+    if args.preset is None:
+        if args.n_targets is not None and args.n_targets != 1:
+            if args.n_targets < 1:
+                raise ValueError(f"--targets must be a positive integer, got {args.n_targets}")
+            raise ValueError(
+                f"--targets {args.n_targets}: several targets need --preset parallel or swarm "
+                "(or crossing, for 2), which place them; without a preset the scenario has one "
+                "target"
+            )
+        return _scenario_config(given)
+    from smcmc.presets import preset
+
+    if "initial_state" in given:
+        raise ValueError("--initial-state: does not apply with --preset, which places the targets")
+    params: dict[str, Any] = dict(given)
+    for name in _PRESET_FLAGS:
+        if getattr(args, name) is not None:
+            params[name] = getattr(args, name)
+    if args.preset == "swarm":
+        params["layout_seed"] = args.seed
+    try:
+        return preset(args.preset, **params)
+    except ValueError as exc:
+        msg = str(exc)
+        field = re.split(r"[\s:\[]", msg, maxsplit=1)[0]
+        if field in _PRESET_FLAGS:
+            raise ValueError(f"{_PRESET_FLAGS[field]}: {msg}") from None
+        if "clutter_map" in given and "does not apply with a clutter_map" in msg:
+            raise ValueError(
+                f"{_flag_of(field)}: does not apply with --clutter-map, which fixes it"
+            ) from None
+        raise
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
@@ -423,7 +506,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
         truth_format(truth_out, "--truth-out")
         if truth_out.resolve() == out.resolve():
             raise ValueError("--truth-out must differ from --out")
-    config = _scenario_config(_scenario_given(args))
+    config = _simulate_config(args)
     if config.clutter_map is not None and out.suffix.lower() == ".npz":
         raise ValueError(
             "--out: a scenario archive (.npz) holds the uniform clutter model only; with "
@@ -436,7 +519,10 @@ def _run_simulate(args: argparse.Namespace) -> int:
     check_simulation(config, write=out.suffix.lower())
     scenario = smcmc.simulate(config, args.seed)
     n_points = int(scenario.n_points.sum())
-    what = f"{scenario.n_steps} scans ({n_points} points, seed {args.seed})"
+    targets = "" if config.n_targets == 1 else f"{config.n_targets} targets, "
+    if args.preset is not None:
+        targets = f"preset {args.preset}, {targets}"
+    what = f"{scenario.n_steps} scans ({targets}{n_points} points, seed {args.seed})"
     if out.suffix.lower() == ".npz":
         smcmc.save_scenario(out, scenario)
         msg = f"wrote scenario: {what} with truth, prior, model and config to {out}"

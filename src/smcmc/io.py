@@ -24,7 +24,8 @@ import numpy as np
 
 from smcmc import _validation as v
 from smcmc import limits
-from smcmc.models import ConstantVelocity, PoissonClutterLikelihood, TrackingModel
+from smcmc.models import STATE_DIM, ConstantVelocity, PoissonClutterLikelihood, TrackingModel
+from smcmc.multitarget import MultiTargetLikelihood
 from smcmc.scenario import Scenario, ScenarioConfig
 
 FORMATS = (".csv", ".parquet", ".npz")
@@ -256,13 +257,24 @@ def truth_format(path: Path, flag: str) -> str:
 
 
 def write_truth(path: str | Path, truth: np.ndarray, flag: str = "truth") -> None:
-    """Write ``(T, 4)`` true states as a table with columns ``scan, x, y, vx, vy``."""
+    """Write ``(T, 4)`` true states as a table with columns ``scan, x, y, vx, vy``.
+
+    ``(T, K, 4)`` states of ``K`` targets are written one row per scan and target, columns
+    ``scan, target, x, y, vx, vy`` (``target`` 0-based), in scan order, then target order.
+    """
     import pandas as pd
 
     path = Path(path)
     fmt = truth_format(path, flag)
     truth = np.asarray(truth, dtype=float)
-    frame = pd.DataFrame({"scan": np.arange(truth.shape[0])})
+    if truth.ndim == 3:
+        t, k = truth.shape[:2]
+        frame = pd.DataFrame(
+            {"scan": np.repeat(np.arange(t), k), "target": np.tile(np.arange(k), t)}
+        )
+        truth = truth.reshape(t * k, truth.shape[2])
+    else:
+        frame = pd.DataFrame({"scan": np.arange(truth.shape[0])})
     for j, name in enumerate(TRUTH_COLUMNS):
         frame[name] = truth[:, j]
     if fmt == ".csv":
@@ -283,8 +295,9 @@ def read_truth(path: str | Path, flag: str = "truth") -> np.ndarray:
     Raises
     ------
     ValueError
-        Missing file, unknown suffix, missing, non-numeric or non-finite columns, or a bad
-        ``scan`` column; the message starts with ``flag``.
+        Missing file, unknown suffix, missing, non-numeric or non-finite columns, a bad
+        ``scan`` column, or a ``target`` column (the truth of several targets, which this
+        one-target reader does not take); the message starts with ``flag``.
     """
     import pandas as pd
 
@@ -302,6 +315,11 @@ def read_truth(path: str | Path, flag: str = "truth") -> np.ndarray:
     missing = [c for c in TRUTH_COLUMNS if c not in cols]
     if missing:
         raise ValueError(f"{where}: missing column(s) {', '.join(missing)}; need x, y, vx, vy")
+    if "target" in cols:
+        raise ValueError(
+            f"{where}: has a 'target' column, the truth of several targets; one target's truth "
+            "has one row per scan"
+        )
 
     truth = np.column_stack([_numeric(cols, c, where) for c in TRUTH_COLUMNS])
     if "scan" in cols:
@@ -316,17 +334,132 @@ def read_truth(path: str | Path, flag: str = "truth") -> np.ndarray:
     return truth
 
 
+# Prior tables: one row per target, the mean x, y, vx, vy then its covariance.
+
+PRIOR_MEAN_COLUMNS = TRUTH_COLUMNS
+#: The diagonal form of a prior table's covariance columns.
+PRIOR_VAR_COLUMNS = ("var_x", "var_y", "var_vx", "var_vy")
+#: The full form: ``c<i><j>`` is entry (i, j) of the 4 x 4 covariance, state order x, y, vx, vy.
+PRIOR_COV_COLUMNS = tuple(f"c{i}{j}" for i in range(STATE_DIM) for j in range(STATE_DIM))
+
+
+def read_prior(
+    path: str | Path, n_targets: int | None = None, flag: str = "--prior"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Read the prior of ``x_0`` of every target from a CSV table, one row per target.
+
+    The header is required. Columns ``x, y, vx, vy`` (the mean), then the covariance either
+    diagonal, ``var_x, var_y, var_vx, var_vy``, or full, the 16 columns ``c00 .. c33``
+    (:data:`PRIOR_COV_COLUMNS`, symmetric). Names are case and space insensitive; other
+    columns are an error.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.csv`` file.
+    n_targets : int, optional
+        The number of targets ``K`` expected; the table must then have ``K`` rows.
+    flag : str
+        What the messages call the file (the command-line option that gives it).
+
+    Returns
+    -------
+    means : ndarray, shape (K, 4)
+    covs : ndarray, shape (K, 4, 4)
+        Read-only; every covariance symmetric positive definite.
+
+    Raises
+    ------
+    ValueError
+        Missing file, not ``.csv``, no header or missing columns, both or neither covariance
+        form, unknown columns, non-numeric or non-finite values, no rows, a row count other
+        than ``n_targets`` (naming both), or a covariance that is not symmetric positive
+        definite (naming its row). Every message starts with ``flag``.
+    """
+    import pandas as pd
+
+    path = Path(path)
+    where = f"{flag} {str(path)!r}"
+    if path.suffix.lower() != ".csv":
+        raise ValueError(f"{flag}: prior file must end in .csv; got {path.name!r}")
+    if not path.is_file():
+        raise ValueError(f"{where}: file does not exist")
+    k_want = None if n_targets is None else v.positive_int("n_targets", n_targets)
+    limits.check_table_file(path, ".csv", where)
+    try:
+        frame = pd.read_csv(path)
+    except Exception as exc:  # parsers raise many types; all mean "malformed file"
+        raise ValueError(f"{where}: could not be read: {exc}") from None
+    cols = {str(c).strip().lower(): frame[c].to_numpy() for c in frame.columns}
+    missing = [c for c in PRIOR_MEAN_COLUMNS if c not in cols]
+    if missing:
+        raise ValueError(
+            f"{where}: missing column(s) {', '.join(missing)}; the header line must name "
+            "x, y, vx, vy and then var_x, var_y, var_vx, var_vy or c00 .. c33"
+        )
+    diag = [c for c in PRIOR_VAR_COLUMNS if c in cols]
+    full = [c for c in PRIOR_COV_COLUMNS if c in cols]
+    if diag and full:
+        raise ValueError(
+            f"{where}: has both var_* and c<i><j> covariance columns; give one form"
+        )
+    form = PRIOR_VAR_COLUMNS if diag or not full else PRIOR_COV_COLUMNS
+    missing = [c for c in form if c not in cols]
+    if missing:
+        raise ValueError(
+            f"{where}: missing covariance column(s) {', '.join(missing)}; give "
+            "var_x, var_y, var_vx, var_vy (diagonal) or all 16 of c00 .. c33"
+        )
+    unknown = sorted(set(cols) - set(PRIOR_MEAN_COLUMNS) - set(form))
+    if unknown:
+        raise ValueError(f"{where}: unknown column(s) {', '.join(unknown)}")
+    means = np.column_stack([_numeric(cols, c, where) for c in PRIOR_MEAN_COLUMNS])
+    k = means.shape[0]
+    if k == 0:
+        raise ValueError(f"{where}: holds no rows; one row per target is needed")
+    if k_want is not None and k != k_want:
+        raise ValueError(
+            f"{where}: holds {k} row(s), one per target, but {k_want} target(s) are tracked "
+            f"(K = {k} in the file, K = {k_want} expected)"
+        )
+    entries = np.column_stack([_numeric(cols, c, where) for c in form])
+    if form is PRIOR_VAR_COLUMNS:
+        raw = np.stack([np.diag(row) for row in entries])
+    else:
+        raw = entries.reshape(k, STATE_DIM, STATE_DIM)
+    covs = np.empty_like(raw)
+    for i in range(k):
+        try:
+            covs[i] = v.spd_matrix("covariance", raw[i], STATE_DIM)
+            v.bounded_array("covariance", covs[i])
+        except ValueError as exc:
+            raise ValueError(f"{where}: row {i + 1} (target {i}): {exc}") from None
+    v.bounded_array(f"{where}: the means", means)
+    means.setflags(write=False)
+    covs.setflags(write=False)
+    return means, covs
+
+
 def save_scenario(path: str | Path, scenario: Scenario) -> None:
     """Write a whole scenario (scans, truth, prior, model, config) to an NPZ archive.
 
-    Only scenarios of the uniform clutter model: one with a clutter map
-    (:class:`smcmc.clutter_map.MappedClutterLikelihood`) is refused with a ``ValueError``.
+    Only scenarios of uniform clutter: the one-target model
+    (:class:`~smcmc.models.PoissonClutterLikelihood`) or ``K`` targets
+    (:class:`~smcmc.multitarget.MultiTargetLikelihood` without a clutter map). One with a
+    clutter map is refused with a ``ValueError``.
+
+    The archive of one target is what it has always been. With ``K`` targets the model record
+    holds :data:`MULTI_MODEL_FIELDS` (``lambda_targets`` ``(K,)``, ``meas_covs``
+    ``(K, 2, 2)``), and ``prior_mean`` ``(K, 4)``, ``prior_cov`` ``(K, 4, 4)``, ``truth``
+    ``(T, K, 4)``, ``n_target`` ``(T, K)``; shapes that disagree with the model's ``K`` are a
+    ``ValueError`` naming the field, before anything is written.
     """
     path = Path(path)
     if path.suffix.lower() != ".npz":
         raise ValueError(f"scenario file must end in .npz; got {path.name!r}")
     meas = scenario.model.measurement
-    if not isinstance(meas, PoissonClutterLikelihood):
+    multi = isinstance(meas, MultiTargetLikelihood) and meas.clutter_map is None
+    if not isinstance(meas, PoissonClutterLikelihood) and not multi:
         # The archive's model record is the uniform model's, validated field by field on
         # reading; a clutter map is not part of it, and dropping it silently would change the
         # model the scans are tracked with.
@@ -335,14 +468,25 @@ def save_scenario(path: str | Path, scenario: Scenario) -> None:
             "archive holds the uniform clutter model only; write the scans with write_scans "
             "(and a clutter map with ClutterMap.save) instead"
         )
-    model = {
-        "dt": scenario.model.motion.dt,
-        "sigma_x": scenario.model.motion.sigma_x,
-        "lambda_target": meas.lambda_target,
-        "lambda_clutter": meas.lambda_clutter,
-        "clutter_area": meas.clutter_area,
-        "meas_cov": meas.meas_cov.tolist(),
-    }
+    if multi:
+        _check_target_shapes(scenario, meas.n_targets, f"scenario {str(path)!r}")
+        model = {
+            "dt": scenario.model.motion.dt,
+            "sigma_x": scenario.model.motion.sigma_x,
+            "lambda_targets": meas.lambda_targets.tolist(),
+            "lambda_clutter": meas.lambda_clutter,
+            "clutter_area": meas.clutter_area,
+            "meas_covs": meas.meas_covs.tolist(),
+        }
+    else:
+        model = {
+            "dt": scenario.model.motion.dt,
+            "sigma_x": scenario.model.motion.sigma_x,
+            "lambda_target": meas.lambda_target,
+            "lambda_clutter": meas.lambda_clutter,
+            "clutter_area": meas.clutter_area,
+            "meas_cov": meas.meas_cov.tolist(),
+        }
     extra: dict[str, np.ndarray] = {
         "prior_mean": scenario.prior_mean,
         "prior_cov": scenario.prior_cov,
@@ -359,8 +503,29 @@ def save_scenario(path: str | Path, scenario: Scenario) -> None:
     atomic_write(path, lambda tmp: np.savez_compressed(tmp, **table, **extra))
 
 
+def _check_target_shapes(scenario: Scenario, k: int, where: str) -> None:
+    """The per-target arrays of a ``K``-target scenario have ``K`` rows, or ``ValueError``."""
+    t = len(scenario.scans)
+    for name, shape in (
+        ("prior_mean", (k, STATE_DIM)),
+        ("prior_cov", (k, STATE_DIM, STATE_DIM)),
+        ("truth", (t, k, STATE_DIM)),
+        ("n_target", (t, k)),
+    ):
+        val = getattr(scenario, name)
+        if val is not None and np.shape(val) != shape:
+            raise ValueError(
+                f"{where}: {name} must have shape {shape} for the model's {k} targets and "
+                f"{t} scans, got {np.shape(val)}"
+            )
+
+
 #: The fields of an archive's model record, in the order :func:`save_scenario` writes them.
 MODEL_FIELDS = ("dt", "sigma_x", "lambda_target", "lambda_clutter", "clutter_area", "meas_cov")
+#: The model record of ``K`` targets (:class:`~smcmc.multitarget.MultiTargetLikelihood`).
+MULTI_MODEL_FIELDS = (
+    "dt", "sigma_x", "lambda_targets", "lambda_clutter", "clutter_area", "meas_covs",
+)
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -368,7 +533,10 @@ def load_scenario(path: str | Path) -> Scenario:
 
     Every field is checked before it is used: the model record (a JSON object with exactly
     :data:`MODEL_FIELDS`), ``prior_mean`` (4,), ``prior_cov`` (4, 4), and the optional
-    ``truth`` (T, 4), ``n_target`` (T,) and ``config`` record. A missing or mistyped field is a
+    ``truth`` (T, 4), ``n_target`` (T,) and ``config`` record. A model record of ``K`` targets
+    (exactly :data:`MULTI_MODEL_FIELDS`) needs ``prior_mean`` (K, 4), ``prior_cov``
+    (K, 4, 4), ``truth`` (T, K, 4), ``n_target`` (T, K) and a config of ``K`` targets. A
+    missing or mistyped field, or one whose ``K`` disagrees with the model's, is a
     ``ValueError`` naming the file and the field.
     """
     path = Path(path)
@@ -388,16 +556,29 @@ def load_scenario(path: str | Path) -> Scenario:
         )
     t = len(data.scans)
     model = _model_record(_json_field(fields, "model", where), where)
-    prior_mean = _array_field(fields, "prior_mean", (4,), where)
-    prior_cov = _array_field(fields, "prior_cov", (4, 4), where)
+    meas = model.measurement
+    k = meas.n_targets if isinstance(meas, MultiTargetLikelihood) else None
+    # Per-target fields have a leading K axis (after the scan axis) with several targets.
+    kk: tuple[int, ...] = () if k is None else (k,)
+    of_k = "" if k is None else f" (the model record has {k} targets)"
+    prior_mean = _array_field(fields, "prior_mean", (*kk, 4), where, note=of_k)
+    prior_cov = _array_field(fields, "prior_cov", (*kk, 4, 4), where, note=of_k)
     try:
-        prior_cov = v.spd_matrix("prior_cov", prior_cov, 4)
+        if k is None:
+            prior_cov = v.spd_matrix("prior_cov", prior_cov, 4)
+        else:
+            prior_cov = np.stack(
+                [v.spd_matrix(f"prior_cov[{j}]", prior_cov[j], 4) for j in range(k)]
+            )
+            prior_cov.setflags(write=False)
     except ValueError as exc:
         raise ValueError(f"{where}: {exc}") from None
-    truth = _array_field(fields, "truth", (t, 4), where) if "truth" in fields else None
+    truth = None
+    if "truth" in fields:
+        truth = _array_field(fields, "truth", (t, *kk, 4), where, note=of_k)
     n_target = None
     if "n_target" in fields:
-        n_target = _array_field(fields, "n_target", (t,), where, kinds="iu")
+        n_target = _array_field(fields, "n_target", (t, *kk), where, kinds="iu", note=of_k)
         if np.any(n_target < 0):
             raise ValueError(f"{where}: field 'n_target' must hold non-negative counts")
         n_target = n_target.astype(np.int64)
@@ -413,6 +594,11 @@ def load_scenario(path: str | Path) -> Scenario:
             config = ScenarioConfig.from_dict(record)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{where}: config record: {exc}") from None
+        if config.n_targets != (1 if k is None else k):
+            raise ValueError(
+                f"{where}: field 'config' describes {config.n_targets} target(s), the model "
+                f"record {1 if k is None else k}"
+            )
     return Scenario(
         model=model,
         scans=data.scans,
@@ -450,35 +636,59 @@ def _model_record(record: Any, where: str) -> TrackingModel:
             f"{where}: field 'model' must hold a record (a JSON object of "
             f"{', '.join(MODEL_FIELDS)}), got {type(record).__name__} {str(record)[:40]!r}"
         )
-    missing = [k for k in MODEL_FIELDS if k not in record]
+    # A record of several targets is told by its per-target rates.
+    multi = "lambda_targets" in record
+    names = MULTI_MODEL_FIELDS if multi else MODEL_FIELDS
+    missing = [k for k in names if k not in record]
     if missing:
         raise ValueError(f"{where}: model record lacks field(s) {', '.join(missing)}")
-    unknown = sorted(set(record) - set(MODEL_FIELDS))
+    unknown = sorted(set(record) - set(names))
     if unknown:
         raise ValueError(f"{where}: model record has unknown field(s) {', '.join(unknown)}")
-    for key in MODEL_FIELDS[:-1]:
+    for key in names[:-1]:
         val = record[key]
+        if multi and key == "lambda_targets":
+            ok = isinstance(val, list) and val and all(
+                not isinstance(x, bool) and isinstance(x, (int, float)) for x in val
+            )
+            if not ok:
+                raise ValueError(
+                    f"{where}: model record: field 'lambda_targets' must be a list of numbers, "
+                    f"one per target, got {str(val)[:40]}"
+                )
+            continue
         if isinstance(val, bool) or not isinstance(val, (int, float)):
             raise ValueError(
                 f"{where}: model record: field {key!r} must be a number, got {val!r}"
             )
     try:
-        return TrackingModel(
-            ConstantVelocity(record["dt"], record["sigma_x"]),
-            PoissonClutterLikelihood(
+        motion = ConstantVelocity(record["dt"], record["sigma_x"])
+        if multi:
+            covs = np.asarray(record["meas_covs"], dtype=float)
+            k = len(record["lambda_targets"])
+            if covs.shape != (k, 2, 2):
+                raise ValueError(
+                    f"field 'meas_covs' must have shape ({k}, 2, 2), one per target of "
+                    f"'lambda_targets', got {covs.shape}"
+                )
+            meas: Any = MultiTargetLikelihood(
+                record["lambda_targets"], covs, record["lambda_clutter"], record["clutter_area"]
+            )
+        else:
+            meas = PoissonClutterLikelihood(
                 record["lambda_target"],
                 record["lambda_clutter"],
                 record["clutter_area"],
                 record["meas_cov"],
-            ),
-        )
+            )
+        return TrackingModel(motion, meas)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{where}: model record: {exc}") from None
 
 
 def _array_field(
     fields: dict[str, np.ndarray], key: str, shape: tuple[int, ...], where: str,
-    kinds: str = "iuf",
+    kinds: str = "iuf", note: str = "",
 ) -> np.ndarray:
     arr = fields[key]
     if arr.dtype.kind not in kinds:
@@ -487,7 +697,7 @@ def _array_field(
     try:
         return v.finite_array(key, arr, shape)
     except ValueError as exc:
-        raise ValueError(f"{where}: {exc}") from None
+        raise ValueError(f"{where}: {exc}{note}") from None
 
 
 def atomic_write(path: str | Path, write: Callable[[Path], object]) -> None:

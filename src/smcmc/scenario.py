@@ -5,13 +5,20 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from smcmc import _validation as v
 from smcmc import limits, seeds
-from smcmc.models import STATE_DIM, ConstantVelocity, PoissonClutterLikelihood, TrackingModel
+from smcmc.models import (
+    MEAS_DIM,
+    STATE_DIM,
+    ConstantVelocity,
+    PoissonClutterLikelihood,
+    TrackingModel,
+)
 
 #: Attempts at drawing a trajectory that stays inside the clutter region before giving up.
 MAX_TRUTH_ATTEMPTS = 1000
@@ -22,6 +29,8 @@ CLUSTER_DEFAULTS: dict[str, Any] = {
     "cluster_sd": 1.0,
     "cluster_angle": None,
 }
+#: The default ``initial_state`` (one target).
+DEFAULT_INITIAL_STATE = (-10.0, -10.0, 1.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -78,13 +87,37 @@ class ScenarioConfig:
         their defaults is an error. Target (and cluster) points outside the map's extent are
         dropped, as a sensor reports only inside its coverage. ``None`` (default): uniform
         clutter.
+    n_targets : int
+        Number of targets ``K`` (default 1). With ``K > 1`` the scans are the superposition of
+        ``K`` Poisson target processes and the clutter (Gilholm et al. 2005), :attr:`model` uses
+        :class:`~smcmc.multitarget.MultiTargetLikelihood`, and the per-target fields are:
+        ``initial_states`` (required), ``lambda_target`` (a scalar or ``K`` rates, stored as
+        ``(K,)``), ``meas_cov`` (``(2, 2)`` or ``(K, 2, 2)``, stored as ``(K, 2, 2)``) and
+        ``prior_cov`` (``(4, 4)`` or ``(K, 4, 4)``, stored as ``(K, 4, 4)``). ``initial_state``
+        does not apply (it is ``None``) and the clutter cluster is refused.
+    initial_states : array_like (K, 4) or None
+        The true ``x_0`` of every target (``K > 1``); also the prior means. With ``K = 1`` a
+        ``(1, 4)`` array is accepted and stored as ``initial_state``. Default ``None``.
+    truth_noise : bool
+        ``True`` (default): the truth is simulated from the motion model, with process noise
+        :math:`\sigma_x`. ``False``: the truth is the *nominal* trajectory, the straight
+        constant-velocity line :math:`x_k = A x_{k-1}` from ``x_0`` (no draw); the tracker's
+        motion model (:attr:`model`, with its :math:`\sigma_x`) is the same either way. The
+        ``crossing`` and ``parallel`` presets (:mod:`smcmc.presets`) use ``False``, so that
+        their geometry is what their names say (DESIGN.md, "Many targets").
 
     Notes
     -----
     :func:`simulate` keeps only trajectories whose positions stay inside the clutter square,
     shrunk by a margin of 5 measurement standard deviations, so that every target point could
     also have been clutter; with the defaults a redraw is needed in well under 1% of seeds.
-    Cluster points may fall outside the square.
+    Cluster points may fall outside the square. A nominal truth (``truth_noise=False``) that
+    leaves that region is an error. With several targets each target's trajectory is drawn
+    (and redrawn) on its own, inside its own margin.
+
+    :meth:`to_dict` leaves out ``n_targets``, ``initial_states`` and ``truth_noise`` while they
+    hold their defaults, so the record of a one-target scenario is what it was before they
+    existed.
     """
 
     n_steps: int = 20
@@ -102,11 +135,18 @@ class ScenarioConfig:
     cluster_sd: float = 1.0
     cluster_angle: float | None = None
     clutter_map: Any = None
+    n_targets: int = 1
+    initial_states: Any = None
+    truth_noise: bool = True
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         if self.clutter_map is not None:
             self._apply_clutter_map()
+        set_(self, "n_targets", v.positive_int("n_targets", self.n_targets))
+        if not isinstance(self.truth_noise, (bool, np.bool_)):
+            raise ValueError(f"truth_noise must be True or False, got {self.truth_noise!r}")
+        set_(self, "truth_noise", bool(self.truth_noise))
         set_(self, "n_steps", v.positive_int("n_steps", self.n_steps))
         set_(self, "cluster_rate", v.nonnegative_float("cluster_rate", self.cluster_rate))
         set_(self, "cluster_offset", v.nonnegative_float("cluster_offset", self.cluster_offset))
@@ -118,6 +158,10 @@ class ScenarioConfig:
             "clutter_center", v.finite_array("clutter_center", self.clutter_center, (2,))
         )
         set_(self, "clutter_center", (float(center[0]), float(center[1])))
+        if self.n_targets > 1:
+            self._post_init_many()
+            return
+        self._fold_initial_states()
         state = v.finite_array("initial_state", self.initial_state, (STATE_DIM,))
         set_(self, "initial_state", v.bounded_array("initial_state", state))
         prior_cov = v.spd_matrix("prior_cov", self.prior_cov, STATE_DIM)
@@ -138,6 +182,74 @@ class ScenarioConfig:
         set_(self, "lambda_clutter", model.measurement.lambda_clutter)
         set_(self, "clutter_area", model.measurement.clutter_area)
         set_(self, "meas_cov", model.measurement.meas_cov)
+        set_(self, "_model", model)
+
+    def _fold_initial_states(self) -> None:
+        """One target: ``initial_states`` of shape (1, 4) becomes ``initial_state``."""
+        set_ = object.__setattr__
+        if self.initial_state is None:
+            set_(self, "initial_state", np.array(DEFAULT_INITIAL_STATE))
+        if self.initial_states is None:
+            return
+        states = v.finite_array("initial_states", self.initial_states, (1, STATE_DIM))
+        if not _is_default_state(self.initial_state) and not np.array_equal(
+            np.asarray(self.initial_state, dtype=float), states[0]
+        ):
+            raise ValueError(
+                "initial_states: gives the one target's initial state, and so does "
+                "initial_state; give one of them"
+            )
+        set_(self, "initial_state", states[0])
+        set_(self, "initial_states", None)
+
+    def _post_init_many(self) -> None:
+        """The fields of ``K > 1`` targets (see the class docstring)."""
+        from smcmc.multitarget import MultiTargetLikelihood
+
+        set_ = object.__setattr__
+        k = self.n_targets
+        if self.cluster_rate != 0.0:
+            raise ValueError(
+                f"cluster_rate: the clutter cluster (a decoy that follows one target) applies "
+                f"only with n_targets = 1, got n_targets = {k}; leave cluster_rate at 0"
+            )
+        if self.initial_state is not None and not _is_default_state(self.initial_state):
+            raise ValueError(
+                f"initial_state: applies only with n_targets = 1; with n_targets = {k} give "
+                f"initial_states, one state per target, shape ({k}, {STATE_DIM})"
+            )
+        set_(self, "initial_state", None)
+        if self.initial_states is None:
+            raise ValueError(
+                f"initial_states: n_targets = {k} needs one initial state per target, shape "
+                f"({k}, {STATE_DIM}); got none"
+            )
+        states = v.finite_array("initial_states", self.initial_states, (k, STATE_DIM))
+        set_(self, "initial_states", v.bounded_array("initial_states", states))
+        lam = _per_target("lambda_target", self.lambda_target, k, ())
+        for t in range(k):
+            v.positive_float(f"lambda_target[{t}]", float(lam[t]))
+        covs = _per_target("meas_cov", self.meas_cov, k, (MEAS_DIM, MEAS_DIM))
+        covs = np.stack([v.spd_matrix(f"meas_cov[{t}]", covs[t], MEAS_DIM) for t in range(k)])
+        priors = _per_target("prior_cov", self.prior_cov, k, (STATE_DIM, STATE_DIM))
+        priors = np.stack(
+            [
+                v.bounded_array(f"prior_cov[{t}]", v.spd_matrix(f"prior_cov[{t}]", p, STATE_DIM))
+                for t, p in enumerate(priors)
+            ]
+        )
+        priors.setflags(write=False)
+        set_(self, "prior_cov", priors)
+        meas = MultiTargetLikelihood(
+            lam, covs, self.lambda_clutter, self.clutter_area, self.clutter_map
+        )
+        model = TrackingModel(ConstantVelocity(self.dt, self.sigma_x), meas)
+        set_(self, "dt", model.motion.dt)
+        set_(self, "sigma_x", model.motion.sigma_x)
+        set_(self, "lambda_target", meas.lambda_targets)
+        set_(self, "lambda_clutter", meas.lambda_clutter)
+        set_(self, "clutter_area", meas.clutter_area)
+        set_(self, "meas_cov", meas.meas_covs)
         set_(self, "_model", model)
 
     def _apply_clutter_map(self) -> None:
@@ -185,8 +297,9 @@ class ScenarioConfig:
 
     @property
     def prior_mean(self) -> np.ndarray:
-        """Mean of the prior of ``x_0``: the initial state."""
-        return self.initial_state
+        """Mean of the prior of ``x_0``: the initial state, ``(4,)``; ``(K, 4)``, the initial
+        states, with ``K > 1`` targets."""
+        return self.initial_state if self.n_targets == 1 else self.initial_states
 
     def replace(self, **changes: Any) -> ScenarioConfig:
         """A copy with some fields changed (validated again)."""
@@ -197,13 +310,19 @@ class ScenarioConfig:
 
         The ``cluster_*`` fields are left out while all of them hold their defaults, so that
         the dictionary (and every study hash and archive built from it) of a scenario without
-        a cluster is what it was before those fields existed.
+        a cluster is what it was before those fields existed. So are ``n_targets`` (1),
+        ``initial_states`` (``None``) and ``truth_noise`` (``True``) at their defaults, and
+        ``initial_state`` with several targets (where it does not apply).
         """
         out: dict[str, Any] = {}
         default_cluster = all(getattr(self, k) == d for k, d in CLUSTER_DEFAULTS.items())
         for f in dataclasses.fields(self):
             val = getattr(self, f.name)
             if default_cluster and f.name in CLUSTER_DEFAULTS:
+                continue
+            if f.name in _NEW_DEFAULTS and val == _NEW_DEFAULTS[f.name]:
+                continue
+            if val is None and f.name in ("initial_state", "initial_states"):
                 continue
             if f.name == "clutter_map":
                 # Left out without a map, so that older dictionaries and hashes are unchanged.
@@ -234,6 +353,33 @@ class ScenarioConfig:
     __hash__ = None  # type: ignore[assignment]
 
 
+#: Fields left out of :meth:`ScenarioConfig.to_dict` at these values (added after the record's
+#: format was fixed); ``initial_states`` is left out when ``None``.
+_NEW_DEFAULTS: dict[str, Any] = {"n_targets": 1, "truth_noise": True}
+
+
+def _is_default_state(value: Any) -> bool:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return arr.shape == (STATE_DIM,) and np.array_equal(arr, DEFAULT_INITIAL_STATE)
+
+
+def _per_target(name: str, value: Any, k: int, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` as ``(k, *shape)`` floats, one for all targets broadcast; named errors."""
+    from smcmc.multitarget import per_target
+
+    try:
+        np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numeric, got {value!r}") from None
+    arr = per_target(name, value, k, shape)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must contain only finite values (found NaN or infinity)")
+    return arr
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A simulated (or loaded) tracking problem.
@@ -244,13 +390,16 @@ class Scenario:
     scans : tuple of ndarray
         ``scans[k]`` is the ``(M_k, 2)`` array of scan ``k + 1`` (target and clutter shuffled).
     prior_mean, prior_cov : ndarray
-        Prior of ``x_0``, one interval before the first scan.
+        Prior of ``x_0``, one interval before the first scan: ``(4,)`` and ``(4, 4)``; with
+        ``K`` targets (a :class:`~smcmc.multitarget.MultiTargetLikelihood`) ``(K, 4)`` and
+        ``(K, 4, 4)``, one prior per target.
     truth : ndarray or None
-        ``(T, 4)`` true states ``x_1 .. x_T``.
+        ``(T, 4)`` true states ``x_1 .. x_T``; ``(T, K, 4)`` with ``K`` targets.
     times : ndarray or None
         ``(T,)`` scan times; ``None`` means scans ``model.motion.dt`` apart.
     n_target : ndarray or None
-        ``(T,)`` number of target points in each scan (simulation only).
+        ``(T,)`` number of target points in each scan (simulation only); ``(T, K)`` with ``K``
+        targets, one count per target.
     config : ScenarioConfig or None
         The parameters that generated it, when simulated.
     """
@@ -277,6 +426,14 @@ class Scenario:
 def simulate(config: ScenarioConfig | None = None, seed: seeds.SeedLike = 0) -> Scenario:
     """Simulate the truth and the scans of ``config`` (paper, Section "Results").
 
+    With ``K = config.n_targets > 1`` every scan is the superposition of a Poisson
+    (:math:`\\lambda_t`) count of points around :math:`Hx_t` with covariance :math:`\\Sigma_t`
+    for each target ``t`` and of the clutter, shuffled. Target 0 and the clutter are drawn from
+    the streams of the one-target scenario, each further target from streams of its own
+    (``TRUTH, t`` and ``MEASUREMENTS, k, t``), so that the points of target 0 and the clutter of
+    a ``K``-target scenario are those of the one-target scenario of target 0 (only their
+    shuffled order differs).
+
     Parameters
     ----------
     config : ScenarioConfig, optional
@@ -287,6 +444,8 @@ def simulate(config: ScenarioConfig | None = None, seed: seeds.SeedLike = 0) -> 
     Returns
     -------
     Scenario
+        With ``K > 1``: ``truth`` ``(T, K, 4)``, ``n_target`` ``(T, K)``, ``prior_mean``
+        ``(K, 4)`` and ``prior_cov`` ``(K, 4, 4)``.
     """
     config = ScenarioConfig() if config is None else config
     if not isinstance(config, ScenarioConfig):
@@ -294,9 +453,19 @@ def simulate(config: ScenarioConfig | None = None, seed: seeds.SeedLike = 0) -> 
     check_simulation(config)
     base = seeds.root(seed)
     model = config.model
-    truth = _simulate_truth(config, seeds.generator(base, seeds.TRUTH))
-    meas = model.measurement
-    chol_r = np.linalg.cholesky(meas.meas_cov)
+    n_targets = config.n_targets
+    lambdas, covs = _target_rates(config)
+    states = np.reshape(config.prior_mean, (n_targets, STATE_DIM))
+    truths = []
+    for t in range(n_targets):
+        # Target 0 on the one-target scenario's stream; the others on children of it.
+        path = (seeds.TRUTH,) if t == 0 else (seeds.TRUTH, t)
+        name = "initial_state" if n_targets == 1 else f"initial_states[{t}]"
+        truths.append(
+            _simulate_truth(config, seeds.generator(base, *path), states[t], covs[t], name)
+        )
+    positions = np.stack([tr[:, :2] for tr in truths], axis=1)  # (T, K, 2)
+    chols = [np.linalg.cholesky(c) for c in covs]
     x0, x1, y0, y1 = config.clutter_bounds
     cluster = config.cluster_rate > 0.0
     if cluster:
@@ -305,34 +474,42 @@ def simulate(config: ScenarioConfig | None = None, seed: seeds.SeedLike = 0) -> 
         angle = config.cluster_angle
         if angle is None:
             angle = float(seeds.generator(base, seeds.CLUSTER).uniform(0.0, 2.0 * math.pi))
-        shift = config.cluster_offset * (chol_r @ np.array([math.cos(angle), math.sin(angle)]))
-    scans, n_target = [], np.empty(config.n_steps, dtype=np.int64)
+        shift = config.cluster_offset * (chols[0] @ np.array([math.cos(angle), math.sin(angle)]))
+    scans, n_target = [], np.empty((config.n_steps, n_targets), dtype=np.int64)
     for k in range(config.n_steps):
         rng = seeds.generator(base, seeds.MEASUREMENTS, k)
-        m_x = int(rng.poisson(meas.lambda_target))
-        m_c = int(rng.poisson(meas.lambda_clutter))
-        target = truth[k, :2] + rng.standard_normal((m_x, 2)) @ chol_r.T
+        m_x = int(rng.poisson(lambdas[0]))
+        m_c = int(rng.poisson(config.lambda_clutter))
+        parts = [positions[k, 0] + rng.standard_normal((m_x, 2)) @ chols[0].T]
         if config.clutter_map is None:
             clutter = np.column_stack([rng.uniform(x0, x1, m_c), rng.uniform(y0, y1, m_c)])
         else:
             clutter = config.clutter_map.draw_points(rng, m_c)
-        parts = [target, clutter]
+        for t in range(1, n_targets):
+            trng = seeds.generator(base, seeds.MEASUREMENTS, k, t)
+            m_t = int(trng.poisson(lambdas[t]))
+            parts.append(positions[k, t] + trng.standard_normal((m_t, 2)) @ chols[t].T)
+        parts.append(clutter)
         if cluster:
             crng = seeds.generator(base, seeds.CLUSTER, k)
             m_b = int(crng.poisson(config.cluster_rate))
             white = crng.standard_normal((m_b, 2))
-            parts.append(truth[k, :2] + shift + config.cluster_sd * (white @ chol_r.T))
+            parts.append(positions[k, 0] + shift + config.cluster_sd * (white @ chols[0].T))
         if config.clutter_map is not None:
             # The sensor reports only inside its map's extent (the likelihood is defined only
             # there): target and cluster points beyond it are dropped, after every draw, so the
             # streams are those of the scenario without the drop.
             parts = [p[config.clutter_map.contains(p[:, 0], p[:, 1])] for p in parts]
-            m_x = parts[0].shape[0]
+        n_target[k] = [p.shape[0] for p in parts[:n_targets]]
         n_all = sum(p.shape[0] for p in parts)
         points = np.concatenate(parts)[rng.permutation(n_all)]
         points.setflags(write=False)
         scans.append(points)
-        n_target[k] = m_x
+    if n_targets == 1:
+        truth, n_target = truths[0], n_target[:, 0].copy()
+    else:
+        truth = np.stack(truths, axis=1)
+        truth.setflags(write=False)
     return Scenario(
         model=model,
         scans=tuple(scans),
@@ -344,6 +521,14 @@ def simulate(config: ScenarioConfig | None = None, seed: seeds.SeedLike = 0) -> 
     )
 
 
+def _target_rates(config: ScenarioConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``(K,)`` rates and ``(K, 2, 2)`` covariances of the targets of ``config``."""
+    meas = config.model.measurement
+    if config.n_targets == 1:
+        return np.array([meas.lambda_target]), np.asarray(meas.meas_cov)[None]
+    return meas.lambda_targets, meas.meas_covs
+
+
 def check_simulation(config: ScenarioConfig, write: str | None = None) -> None:
     """Raise ``ValueError`` naming the parameter if :func:`simulate` cannot do ``config``.
 
@@ -352,7 +537,16 @@ def check_simulation(config: ScenarioConfig, write: str | None = None) -> None:
     :data:`TRUTH_MARGIN_SDS` measurement sds must leave room inside the clutter square, and the
     clutter cluster's points must be finite numbers.
     """
-    limits.check_memory("simulating", limits.simulation_needs(config, write))
+    sizes = config
+    if config.n_targets > 1:
+        # The memory model knows one target rate; the points of K targets add up.
+        sizes = SimpleNamespace(
+            n_steps=config.n_steps,
+            lambda_target=float(np.sum(config.lambda_target)),
+            lambda_clutter=config.lambda_clutter,
+            cluster_rate=config.cluster_rate,
+        )
+    limits.check_memory("simulating", limits.simulation_needs(sizes, write))
     margin = _margin(config)
     if config.clutter_map is not None:
         x0, x1, y0, y1 = config.clutter_bounds
@@ -393,21 +587,33 @@ TRUTH_MARGIN_SDS = 5.0
 MAX_COORDINATE = 1e150
 
 
-def _margin(config: ScenarioConfig) -> float:
-    return TRUTH_MARGIN_SDS * math.sqrt(float(np.linalg.eigvalsh(config.meas_cov)[-1]))
+def _margin(config: ScenarioConfig, cov: np.ndarray | None = None) -> float:
+    """The truth's margin: of ``cov``, or the largest over the targets of ``config``."""
+    covs = _target_rates(config)[1] if cov is None else [cov]
+    return TRUTH_MARGIN_SDS * max(math.sqrt(float(np.linalg.eigvalsh(c)[-1])) for c in covs)
 
 
-def _simulate_truth(config: ScenarioConfig, rng: np.random.Generator) -> np.ndarray:
+def _simulate_truth(
+    config: ScenarioConfig,
+    rng: np.random.Generator,
+    initial: np.ndarray,
+    meas_cov: np.ndarray,
+    name: str,
+) -> np.ndarray:
+    """One target's ``(T, 4)`` truth from ``initial``, inside the margin of ``meas_cov``:
+    redrawn up to :data:`MAX_TRUTH_ATTEMPTS` times, or the nominal line (no draw) without
+    ``truth_noise``. ``name`` is the field of ``initial`` in errors."""
     motion = config.model.motion
     a = motion.transition_matrix()
     chol_q = np.linalg.cholesky(motion.noise_covariance())
-    margin = _margin(config)
+    margin = _margin(config, meas_cov)
     x0, x1, y0, y1 = config.clutter_bounds
-    for _ in range(MAX_TRUTH_ATTEMPTS):
+    attempts = MAX_TRUTH_ATTEMPTS if config.truth_noise else 1
+    for _ in range(attempts):
         truth = np.empty((config.n_steps, STATE_DIM))
-        x = config.initial_state.copy()
+        x = np.array(initial, dtype=float)
         for k in range(config.n_steps):
-            x = a @ x + chol_q @ rng.standard_normal(STATE_DIM)
+            x = a @ x + chol_q @ rng.standard_normal(STATE_DIM) if config.truth_noise else a @ x
             truth[k] = x
         pos = truth[:, :2]
         if (
@@ -418,11 +624,18 @@ def _simulate_truth(config: ScenarioConfig, rng: np.random.Generator) -> np.ndar
         ):
             truth.setflags(write=False)
             return truth
+    start = ", ".join(f"{x:g}" for x in initial)
+    if not config.truth_noise:
+        raise ValueError(
+            f"{name}: the nominal trajectory (truth_noise=False) from ({start}) leaves the "
+            f"clutter region (less a margin of {margin:g}) within {config.n_steps} scans of dt "
+            f"{config.dt:g}; move {name}, slow it down, enlarge clutter_area or shorten n_steps"
+        )
     raise ValueError(
-        "initial_state: no trajectory out of "
+        f"{name}: no trajectory out of "
         f"{MAX_TRUTH_ATTEMPTS} stayed inside the clutter region (less a margin of {margin:g}) "
-        f"over {config.n_steps} scans from initial_state "
-        f"({', '.join(f'{x:g}' for x in config.initial_state)}) with sigma_x "
-        f"{config.sigma_x:g} and dt {config.dt:g}; enlarge clutter_area, move initial_state, "
+        f"over {config.n_steps} scans from {name} "
+        f"({start}) with sigma_x "
+        f"{config.sigma_x:g} and dt {config.dt:g}; enlarge clutter_area, move {name}, "
         "lower sigma_x, or shorten n_steps"
     )
