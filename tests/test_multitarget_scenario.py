@@ -162,6 +162,23 @@ def test_target_zero_and_clutter_are_the_one_target_draws():
         assert all(tuple(r) in rows for r in a)
 
 
+def test_every_target_has_streams_of_its_own():
+    """Two targets from the same initial state get different trajectories, and changing one
+    target's rate leaves the other targets' points unchanged."""
+    same = simulate(small_two(initial_states=[TWO[0], TWO[0]]), seed=5)
+    assert not np.array_equal(same.truth[:, 0], same.truth[:, 1])
+    far = [[-60.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0], [60.0, 0.0, -1.0, 0.0]]
+    points = []
+    for rates in ([20.0, 30.0, 40.0], [20.0, 90.0, 40.0]):
+        cfg = ScenarioConfig(n_targets=3, initial_states=far, n_steps=3, lambda_target=rates,
+                             lambda_clutter=0.0)
+        s = simulate(cfg, seed=6)
+        scan = s.scans[2]
+        nearest = np.linalg.norm(scan[:, None] - s.truth[2, None, :, :2], axis=2).argmin(axis=1)
+        points.append({t: sorted(map(tuple, scan[nearest == t])) for t in (0, 2)})
+    assert points[0] == points[1]
+
+
 def test_per_target_counts_are_poisson():
     rates = np.array([5.0, 20.0, 60.0])
     cfg = ScenarioConfig(n_targets=3, initial_states=[*TWO, [0.0, 0.0, 0.0, 1.0]], n_steps=20,
