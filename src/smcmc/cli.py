@@ -766,25 +766,14 @@ def _run_track(args: argparse.Namespace) -> int:
             )
     # The results first: a figure that fails must not take them with it.
     if args.json:
-        summary = results[0].summary()
-        if args.compare:
-            summary["compare"] = [r.summary() for r in results[1:]]
-        print(json.dumps(to_jsonable(summary, strict=True), default=str), flush=True)
+        print(_track_json(results, compare=bool(args.compare)), flush=True)
     else:
         n_points = np.array([s.shape[0] for s in inp.scans])
         print(
             f"{len(inp.scans)} scans, {n_points.mean():.1f} points per scan on average "
             f"({inp.source}); seed {args.seed}"
         )
-        print(_table(results, ratios=bool(args.compare)))
-        for r in results:
-            audit = r.diagnostics.get("audit")
-            if audit:
-                print(
-                    f"audit ({r.method}): {sum(audit['disagreements'].values())} of "
-                    f"{audit['decisions']} decisions differ from exact MH "
-                    f"(fraction {audit['disagreement_fraction']:.4f}, delta {r.options['delta']})"
-                )
+        print(_track_text(results, ratios=bool(args.compare)))
         sys.stdout.flush()
     if plot_path is not None:
         try:
@@ -800,6 +789,50 @@ def _run_track(args: argparse.Namespace) -> int:
         if not args.json:
             print(f"figure written to {plot_path}")
     return 0
+
+
+def _track_json(results: Sequence[smcmc.TrackResult], compare: bool) -> str:
+    """The one JSON line of ``track --json``: the first result's summary (with ``K`` targets,
+    its multi-target keys, :meth:`~smcmc.result.TrackResult.summary`), with ``compare`` the
+    others' under ``compare``."""
+    summary = results[0].summary()
+    if compare:
+        summary["compare"] = [r.summary() for r in results[1:]]
+    return json.dumps(to_jsonable(summary, strict=True), default=str)
+
+
+def _track_text(results: Sequence[smcmc.TrackResult], ratios: bool) -> str:
+    """The table of ``track`` without ``--json``, then per result its audit line and, with
+    ``K`` targets, its multi-target line."""
+    lines = [_table(results, ratios=ratios)]
+    for r in results:
+        audit = r.diagnostics.get("audit")
+        if audit:
+            lines.append(
+                f"audit ({r.method}): {sum(audit['disagreements'].values())} of "
+                f"{audit['decisions']} decisions differ from exact MH "
+                f"(fraction {audit['disagreement_fraction']:.4f}, delta {r.options['delta']})"
+            )
+        if np.ndim(r.estimates) == 3:
+            lines.append(_multi_target_line(r))
+    return "\n".join(lines)
+
+
+def _multi_target_line(r: smcmc.TrackResult) -> str:
+    s = r.summary()
+    head = f"targets ({r.method}): K = {s['n_targets']}"
+    if r.truth is None:
+        return f"{head}; no truth, no GOSPA"
+    g = s["gospa"]
+    gospa = "GOSPA n/a" if g is None else (
+        f"mean GOSPA {g['distance']:.4g} (c = {g['c']:.3g}; localisation "
+        f"{g['localisation']:.4g}, missed {g['missed']:.4g}, false {g['false']:.4g})"
+    )
+    per_target = ", ".join(f"{x:.4f}" for x in s["assigned_rmse"])
+    return (
+        f"{head}, {gospa}, label swaps {s['label_swaps']}, RMSE per target (estimates "
+        f"assigned to targets per scan) {per_target}"
+    )
 
 
 def _check_track_memory(

@@ -34,6 +34,42 @@ def position_rmse(estimates: np.ndarray, truth: np.ndarray, combine: str = "pool
     raise ValueError(f"combine must be 'pooled' or 'paper', got {combine!r}")
 
 
+def assigned_position_rmse(estimates: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    r"""Position RMSE per scan of ``K`` targets, each scan's estimates matched to the true
+    targets by the optimal assignment.
+
+    At scan ``k`` the permutation :math:`\pi_k` minimising :math:`\sum_t \|\hat p_{k,\pi_k(t)} -
+    p_{k,t}\|^2` (``scipy.optimize.linear_sum_assignment``) pairs estimates with targets, and
+    :math:`\mathrm{RMSE}_k = \sqrt{\frac{1}{2K} \sum_t \|\hat p_{k,\pi_k(t)} - p_{k,t}\|^2}`:
+    the square root of the mean over targets and over x and y of the squared error. A label
+    swap costs nothing here (:func:`smcmc.multitarget_metrics.label_swaps` counts them); for
+    ``K = 1`` this is :func:`position_rmse` of one run.
+
+    Parameters
+    ----------
+    estimates, truth : array_like, shape (T, K, 4)
+
+    Returns
+    -------
+    ndarray, shape (T,)
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    est = np.asarray(estimates, dtype=float)
+    tru = np.asarray(truth, dtype=float)
+    if est.ndim != 3 or est.shape[-1] != 4:
+        raise ValueError(f"estimates must have shape (T, K, 4), got {est.shape}")
+    if tru.shape != est.shape:
+        raise ValueError(f"truth must have the shape of estimates {est.shape}, got {tru.shape}")
+    out = np.empty(est.shape[0])
+    for k in range(est.shape[0]):
+        d = est[k, None, :, :2] - tru[k, :, None, :2]
+        cost = (d**2).sum(axis=-1)  # (truth target, estimate)
+        rows, cols = linear_sum_assignment(cost)
+        out[k] = np.sqrt(cost[rows, cols].sum() / (2.0 * est.shape[1]))
+    return out
+
+
 def subsample_fraction(sample_sizes: np.ndarray, n_points: np.ndarray) -> float:
     r"""The paper's subsample fraction ``D`` (eq. for D, Section "Results").
 

@@ -1,4 +1,5 @@
-"""Figures of a tracking run: scan points, true and estimated trajectories, last particle cloud.
+"""Figures of a tracking run: scan points, true and estimated trajectories, last particle cloud;
+for several targets, one colour per target and the GOSPA per scan.
 
 Pure functions: arrays (or a :class:`~smcmc.result.TrackResult`) and a path in, a file out.
 They draw on a :class:`matplotlib.figure.Figure` with the Agg canvas and never touch
@@ -18,6 +19,7 @@ from matplotlib.backend_bases import FigureCanvasBase
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
+from matplotlib.ticker import MaxNLocator
 
 from smcmc.io import atomic_write, check_output_path
 
@@ -160,8 +162,22 @@ def plot_track(
 
 
 def plot_result(path: str | Path, result: TrackResult, scans: Sequence[np.ndarray]) -> Path:
-    """:func:`plot_track` of a :class:`~smcmc.result.TrackResult` and the scans it tracked."""
+    """:func:`plot_track` of a :class:`~smcmc.result.TrackResult` and the scans it tracked;
+    :func:`plot_multi_track` for a result of ``K`` targets (the ``(T, K, 4)`` layout)."""
     particles = None if result.particles is None else result.particles[-1]
+    if np.ndim(result.estimates) == 3:
+        gospa = None if result.truth is None or result.gospa_cutoff is None else result.gospa()
+        return plot_multi_track(
+            path,
+            scans,
+            result.estimates,
+            truth=result.truth,
+            particles=particles,
+            gospa=gospa,
+            cutoff=result.gospa_cutoff,
+            label_swaps=result.label_swaps,
+            method=result.method,
+        )
     return plot_track(
         path,
         scans,
@@ -172,6 +188,129 @@ def plot_result(path: str | Path, result: TrackResult, scans: Sequence[np.ndarra
         method=result.method,
         mean_rmse=result.mean_rmse,
     )
+
+
+def plot_multi_track(
+    path: str | Path,
+    scans: Sequence[np.ndarray],
+    estimates: np.ndarray,
+    *,
+    truth: np.ndarray | None = None,
+    particles: np.ndarray | None = None,
+    gospa: dict[str, np.ndarray] | None = None,
+    cutoff: float | None = None,
+    label_swaps: int | None = None,
+    method: str | None = None,
+    dpi: int = 120,
+) -> Path:
+    """Save a figure of a run of ``K`` targets: trajectories above, GOSPA per scan below.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file; its suffix chooses the format.
+    scans : sequence of ndarray
+        ``(M_k, 2)`` points per scan; the last scan's are drawn faintly.
+    estimates : ndarray, shape (T, K, 4)
+        Estimated states; target ``t``'s positions, a solid line in colour ``t``.
+    truth : ndarray, shape (T, K, 4), optional
+        True states; target ``t``'s trajectory dashed, in the colour of estimate ``t``.
+    particles : ndarray, shape (N_p, K, 4), optional
+        The last scan's samples, each target's in its colour.
+    gospa : dict of ndarray (T,), optional
+        :meth:`~smcmc.result.TrackResult.gospa`: the distance per scan (a line, left axis) and
+        its parts ``localisation``, ``missed`` and ``false`` (stacked, right axis; they sum
+        to ``distance**p``). Without it the lower panel says there is no truth.
+    cutoff : float, optional
+        The GOSPA cut-off ``c``, for the panel's title.
+    label_swaps : int, optional
+        For the title.
+    method : str, optional
+        Method name for the title.
+    dpi : int
+        Resolution of raster formats.
+
+    Returns
+    -------
+    Path
+        ``path``, written atomically.
+    """
+    path = check_figure_path(path)
+    est = np.asarray(estimates, dtype=float)
+    if est.ndim != 3 or est.shape[-1] != 4:
+        raise ValueError(f"estimates must have shape (T, K, 4), got {est.shape}")
+    n_targets = est.shape[1]
+    colours = matplotlib.colormaps["tab10"].colors
+    fig = Figure(figsize=(7.0, 9.0), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax, ax_g = fig.subplots(2, 1, height_ratios=[3, 1.3])
+
+    if len(scans):
+        last = np.asarray(scans[-1], dtype=float).reshape(-1, 2)
+        if last.size:
+            ax.scatter(
+                last[:, 0], last[:, 1], s=3, c="0.75", lw=0, rasterized=True,
+                label=f"scan {len(scans)} points",
+            )
+    tr = None if truth is None else np.asarray(truth, dtype=float).reshape(est.shape)
+    cloud = None if particles is None else np.asarray(particles, dtype=float)
+    extent = [est[..., :2].reshape(-1, 2)]
+    for t in range(n_targets):
+        col = colours[t % len(colours)]
+        if tr is not None:
+            ax.plot(tr[:, t, 0], tr[:, t, 1], "--", color=col, lw=1.2,
+                    label=f"truth {t}")
+            extent.append(tr[:, t, :2])
+        ax.plot(est[:, t, 0], est[:, t, 1], "-x", color=col, ms=4, lw=1.4,
+                label=f"estimate {t}")
+        if cloud is not None:
+            ax.scatter(cloud[:, t, 0], cloud[:, t, 1], s=3, color=col, alpha=0.25, lw=0,
+                       rasterized=True)
+            extent.append(cloud[:, t, :2])
+    _zoom(ax, np.concatenate(extent))
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    title = f"{method or 'track'}: {n_targets} targets"
+    if gospa is not None:
+        title += f", mean GOSPA {float(np.mean(gospa['distance'])):.4g}"
+    if label_swaps is not None:
+        title += f", {label_swaps} label swap{'s' if label_swaps != 1 else ''}"
+    ax.set_title(title)
+    ax.legend(loc="best", fontsize="small", markerscale=2, ncol=2)
+
+    scan_no = np.arange(1, est.shape[0] + 1)
+    if gospa is None:
+        ax_g.text(0.5, 0.5, "no truth: no GOSPA", ha="center", va="center",
+                  transform=ax_g.transAxes)
+        ax_g.set_axis_off()
+    else:
+        parts = ("localisation", "missed", "false")
+        right = ax_g.twinx()
+        right.stackplot(
+            scan_no, *[np.asarray(gospa[n], dtype=float) for n in parts],
+            labels=[f"{n} (d^p)" for n in parts],
+            colors=["tab:blue", "tab:orange", "tab:red"], alpha=0.3,
+        )
+        right.set_ylabel("parts, stacked (sum = distance^p)")
+        ax_g.plot(scan_no, gospa["distance"], "-o", color="black", ms=3, lw=1.4,
+                  label="GOSPA distance")
+        ax_g.set_zorder(right.get_zorder() + 1)
+        ax_g.patch.set_visible(False)
+        ax_g.set_xlabel("scan")
+        ax_g.set_ylabel("GOSPA distance")
+        ax_g.set_ylim(bottom=0.0)
+        right.set_ylim(bottom=0.0)
+        cut = "" if cutoff is None else f" (c = {cutoff:.3g}, alpha = 2)"
+        ax_g.set_title(f"GOSPA per scan{cut}", fontsize="medium")
+        handles = ax_g.get_legend_handles_labels()
+        more = right.get_legend_handles_labels()
+        ax_g.legend(handles[0] + more[0], handles[1] + more[1], loc="best",
+                    fontsize="x-small", ncol=2)
+        ax_g.xaxis.set_major_locator(MaxNLocator(integer=True))
+    fmt = path.suffix.lower().lstrip(".")
+    atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi))
+    return path
 
 
 def _ellipse(center: np.ndarray, cov: np.ndarray) -> Ellipse:

@@ -17,11 +17,17 @@ import numpy as np
 from smcmc import _validation as v
 from smcmc import limits, seeds
 from smcmc.filters import registry
-from smcmc.metrics import position_rmse
+from smcmc.metrics import assigned_position_rmse, position_rmse
 from smcmc.models import TrackingModel
-from smcmc.problem import make_problem
+from smcmc.multitarget import MultiTargetLikelihood
+from smcmc.problem import Problem, make_problem, n_targets_of
 from smcmc.result import TrackResult
 from smcmc.scenario import Scenario
+
+#: The methods that track ``K > 1`` targets (a :class:`~smcmc.multitarget.MultiTargetLikelihood`
+#: of several targets); :func:`track` refuses the others before running. A method that learns
+#: to track several targets adds its name here.
+MULTI_TARGET_METHODS = {"standard"}
 
 
 def track(
@@ -71,12 +77,33 @@ def track(
         ``newton`` for ``"laplace"``. Unknown options, and options of the other variant, are
         an error.
 
+    Several targets: pass a model whose measurement is a
+    :class:`~smcmc.multitarget.MultiTargetLikelihood` of ``K`` targets, ``prior_mean`` of shape
+    ``(K, 4)``, ``prior_cov`` ``(4, 4)`` or ``(K, 4, 4)`` and ``truth`` ``(T, K, 4)``; only the
+    methods of :data:`MULTI_TARGET_METHODS` take ``K > 1``. The result's arrays gain a target
+    axis (:class:`~smcmc.result.TrackResult`).
+
     Returns
     -------
     TrackResult
     """
+    _check_truth_targets(scenario, model, truth)
     problem = make_problem(scenario, scans, model, prior_mean, prior_cov, truth, times)
     spec = registry.method(method)
+    if method not in MULTI_TARGET_METHODS:
+        allowed = ", ".join(sorted(MULTI_TARGET_METHODS))
+        if problem.n_targets > 1:
+            raise ValueError(
+                f"method {method!r} tracks one target; with K targets use one of: {allowed} "
+                f"(the model has K = {problem.n_targets})"
+            )
+        if isinstance(problem.model.measurement, MultiTargetLikelihood):
+            # One target as a superposition model: these methods' kernels take the one-target
+            # measurement models only.
+            raise ValueError(
+                f"method {method!r} takes the one-target measurement models; a "
+                f"MultiTargetLikelihood (here of one target) needs one of: {allowed}"
+            )
     n_iter = v.positive_int("n_iter", n_iter)
     n_burn = v.nonnegative_int("n_burn", n_burn)
     if n_burn >= n_iter:
@@ -90,7 +117,16 @@ def track(
     out = spec.runner(problem, base, n_iter, int(n_burn), opts, tick)
     seconds = time.perf_counter() - start
     est = out["estimates"]
-    rmse = None if problem.truth is None else position_rmse(est, problem.truth)
+    diagnostics = out.get("diagnostics", {})
+    if est.ndim == 2:
+        rmse = None if problem.truth is None else position_rmse(est, problem.truth)
+    else:
+        # The (T, K, 4) layout: RMSE after the optimal assignment per scan, and the targets'
+        # measurement sds that set the default GOSPA cut-off (TrackResult.gospa_cutoff).
+        rmse = None
+        if problem.truth is not None:
+            rmse = assigned_position_rmse(est, problem.truth.reshape(est.shape))
+        diagnostics = {**diagnostics, "measurement_sd": _measurement_sds(problem)}
     return TrackResult(
         method=method,
         estimates=est,
@@ -103,6 +139,38 @@ def track(
         subsample_fraction=float(out.get("subsample_fraction", 1.0)),
         acceptance=out.get("acceptance", {}),
         seconds=seconds,
-        diagnostics=out.get("diagnostics", {}),
+        diagnostics=diagnostics,
         options=opts,
     )
+
+
+def _check_truth_targets(scenario, model, truth) -> None:
+    """``truth`` must hold as many targets as the model tracks; the rest of its checks are
+    :func:`smcmc.problem.make_problem`'s."""
+    if model is None and isinstance(scenario, Scenario):
+        model = scenario.model
+    if truth is None and isinstance(scenario, Scenario):
+        truth = scenario.truth
+    if truth is None or not isinstance(model, TrackingModel):
+        return
+    try:
+        shape = np.shape(truth)
+    except ValueError:  # ragged: make_problem says what is wrong
+        return
+    k = n_targets_of(model)
+    if (len(shape) == 3 and shape[1] != k) or (k > 1 and len(shape) == 2):
+        got = shape[1] if len(shape) == 3 else 1
+        raise ValueError(
+            f"truth must hold the states of the model's K = {k} targets, shape (T, {k}, 4); "
+            f"got shape {shape} ({got} target{'s' if got != 1 else ''})"
+        )
+
+
+def _measurement_sds(problem: Problem) -> np.ndarray:
+    """Each target's largest measurement standard deviation, ``(K,)``."""
+    meas = problem.model.measurement
+    covs = getattr(meas, "meas_covs", None)
+    if covs is None:
+        covs = np.asarray(meas.meas_cov)[None]
+    covs = np.broadcast_to(covs, (problem.n_targets, 2, 2))
+    return np.sqrt(np.linalg.eigvalsh(covs)[:, -1])
