@@ -352,8 +352,9 @@ def test_one_target_truth_with_a_target_axis_of_two_is_refused():
 def test_one_target_methods_refuse_k_targets_before_running(two_targets, method):
     truth, scans, start, model = two_targets
     done = []
+    allowed = ", ".join(sorted(MULTI_TARGET_METHODS))
     with pytest.raises(ValueError, match=f"^method '{method}' tracks one target; with K "
-                                         "targets use one of: standard"):
+                                         f"targets use one of: {allowed}"):
         run(model, scans, start, truth, method=method, n_iter=5, n_burn=1,
             progress=done.append)
     assert done == []
