@@ -47,6 +47,8 @@ DEFAULT_SEEDS = 20
 #: A configuration counts only if its mean RMSE is within this fraction of the standard's.
 RMSE_TOLERANCE = 0.05
 REFERENCE = "standard"
+#: The second reference of the time ratios: the standard sampler without the index.
+FULL_REFERENCE = "standard-full"
 #: Name of the suite of :data:`CONFIGS` over :data:`DEFAULT_TOTALS` (``smcmc bench``'s default).
 MAIN_SUITE = "main"
 
@@ -91,7 +93,10 @@ _ABLATE = {"delayed": False, "newton": 0, "kappa": 0.0, "settle": True, "strata"
 
 #: The suite, in the order of the table. The "means" rows add one piece at a time.
 CONFIGS: tuple[BenchConfig, ...] = (
-    _cfg("standard", "standard", "full-data sequential MCMC (Algorithm 1), current terms cached"),
+    _cfg("standard", "standard", "full-data sequential MCMC (Algorithm 1), current terms cached, "
+         "spatial index: the strongest exact sampler"),
+    _cfg("standard-full", "standard", "the same without the index: every point summed",
+         index=False),
     _cfg("laplace", "laplace", "iterated Gaussian (Laplace) filter: the cheap rival, no samples"),
     _cfg("bootstrap", "bootstrap", "our bootstrap particle filter, 500 particles",
          n_particles=500),
@@ -408,12 +413,14 @@ def _write_csv(df: pd.DataFrame, path: Path) -> None:
 def summarise(raw: pd.DataFrame, tolerance: float = RMSE_TOLERANCE) -> pd.DataFrame:
     """One row per (configuration, total): medians, paired ratios and the accuracy check.
 
-    ``ratio`` is the median over seeds of the per-seed time ratio to :data:`REFERENCE`;
+    ``ratio`` is the median over seeds of the per-seed time ratio to :data:`REFERENCE` (and
+    ``ratio_full`` to :data:`FULL_REFERENCE`, when it ran);
     ``rmse_rel`` is the paired mean RMSE ratio minus 1, with its standard error
     ``rmse_rel_se`` from the per-seed differences; ``accurate`` says whether
     ``|rmse_rel| <= tolerance``.
     """
     ref = raw[raw["config"] == REFERENCE].set_index(["total", "seed"])
+    full = raw[raw["config"] == FULL_REFERENCE].set_index(["total", "seed"])
     order = {name: i for i, name in enumerate(dict.fromkeys(raw["config"]))}
     out = []
     for (name, total), g in raw.groupby(["config", "total"], sort=False):
@@ -440,6 +447,11 @@ def summarise(raw: pd.DataFrame, tolerance: float = RMSE_TOLERANCE) -> pd.DataFr
                 else np.nan
             )
             row["accurate"] = bool(abs(row["rmse_rel"]) <= tolerance)
+        if total in full.index.get_level_values(0):
+            f = full.loc[total]
+            common = g.index.intersection(f.index)
+            per_seed = g.loc[common, "seconds"] / f.loc[common, "seconds"]
+            row["ratio_full"] = float(per_seed.median())
         out.append(row)
     df = pd.DataFrame(out)
     df["_o"] = df["config"].map(order)
@@ -460,7 +472,7 @@ def format_table(summary: pd.DataFrame, info: dict[str, Any] | None = None) -> s
     """The printed table: one line per (total, configuration)."""
     head = (
         f"{'total':>6} {'config':<20} {'s/scan':>9} {'evals/scan':>11} {'D':>7} "
-        f"{'RMSE':>16} {'vs std':>15} {'audit':>7} {'ratio':>7}"
+        f"{'RMSE':>16} {'vs std':>15} {'audit':>7} {'ratio':>7} {'vs full':>7}"
     )
     lines = []
     if info:
@@ -476,10 +488,11 @@ def format_table(summary: pd.DataFrame, info: dict[str, Any] | None = None) -> s
         )
         audit = f"{r['audit']:.4f}" if pd.notna(r["audit"]) else "-"
         ratio = f"{r['ratio']:.3f}" if pd.notna(r.get("ratio", np.nan)) else "-"
+        vs_full = f"{r['ratio_full']:.3f}" if pd.notna(r.get("ratio_full", np.nan)) else "-"
         lines.append(
             f"{int(r['total']):>6} {r['config']:<20} {r['seconds_per_scan']:>9.5f} "
             f"{r['evaluations_per_scan']:>11.4g} {r['D']:>7.4f} "
-            f"{r['rmse']:>8.4f}±{r['rmse_se']:.4f} {rel:>15} {audit:>7} {ratio:>7}"
+            f"{r['rmse']:>8.4f}±{r['rmse_se']:.4f} {rel:>15} {audit:>7} {ratio:>7} {vs_full:>7}"
         )
     return "\n".join(lines)
 

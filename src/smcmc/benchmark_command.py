@@ -16,7 +16,7 @@ from smcmc.io import atomic_write, check_output_folder
 
 #: The quick preset: a smoke run of the suite's main rows in well under a minute.
 QUICK = {"totals": (500.0, 2500.0), "seeds": 2, "n_steps": 5,
-         "configs": ("standard", "paper", "delayed-exact", "fast")}
+         "configs": ("standard", "standard-full", "paper", "delayed-exact", "fast")}
 #: Defaults of the main suite's own options (None on the parser, so a study suite can tell
 #: whether they were given).
 MAIN_DEFAULTS = {"seed": 0, "audit_seeds": 2, "n_steps": 20}
@@ -126,10 +126,15 @@ def run_bench(args: argparse.Namespace) -> int:
     print("log-log slope of seconds per scan against M:")
     for name, val in slopes.items():
         print(f"  {name:<20} {val:6.3f}")
-    std = raw[raw["config"] == b.REFERENCE]
-    per_term = 1e9 * std["seconds"].sum() / (std["evaluations_per_scan"] * n_steps).sum()
-    print(f"compiled-loop floor: {floor:.1f} ns per term; standard sampler: {per_term:.1f} ns "
-          f"per term ({per_term / floor:.2f}x the floor)", flush=True)
+    # Per term: the full sums' sampler evaluates what the bare loop does; the indexed one
+    # evaluates only near points, each an exp and a log, so both are printed.
+    costs = []
+    for name in (b.FULL_REFERENCE, b.REFERENCE):
+        std = raw[raw["config"] == name]
+        if len(std):
+            per_term = 1e9 * std["seconds"].sum() / (std["evaluations_per_scan"] * n_steps).sum()
+            costs.append(f"{name}: {per_term:.1f} ns per term ({per_term / floor:.2f}x)")
+    print(f"compiled-loop floor: {floor:.1f} ns per term; " + "; ".join(costs), flush=True)
     title = f"{info['cores']} cores, {info['cpu']}"
     return _write_outputs(out, [
         ("summary.csv", lambda: _write_frame(f"{out}/summary.csv", summary, index=False)),
