@@ -486,8 +486,7 @@ def test_truth_table_of_several_targets(tmp_path):
     assert list(frame.columns) == ["scan", "target", "x", "y", "vx", "vy"]
     table = frame[["x", "y", "vx", "vy"]].to_numpy().reshape(4, 2, 4)
     np.testing.assert_array_equal(table, s.truth)
-    with pytest.raises(ValueError, match="'target' column"):
-        read_truth(path)
+    np.testing.assert_array_equal(read_truth(path), s.truth)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -37,9 +37,10 @@ from smcmc.clutter_map import ClutterMap
 from smcmc.filters import all_options, declared_options, method, methods, warm_up
 from smcmc.filters.bootstrap import DEFAULT_N_PARTICLES
 from smcmc.io import FORMATS as SCAN_FORMATS
-from smcmc.io import check_output_path, read_truth, truth_format, write_truth
+from smcmc.io import check_output_path, read_prior, read_truth, truth_format, write_truth
 from smcmc.models import STATE_DIM
 from smcmc.options import Option
+from smcmc.problem import n_targets_of
 from smcmc.result import to_jsonable
 from smcmc.scenario import check_simulation
 
@@ -313,20 +314,33 @@ SCENARIO_OPTIONS: tuple[_Option, ...] = (
 )
 
 
-def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
+#: The scenario options that ``track`` takes once per target (``nargs="+"``): one value for
+#: every target, or ``K`` values, one per target (``K`` the rows of ``--prior``).
+PER_TARGET_FIELDS = ("lambda_target", "meas_cov")
+
+
+def _add_scenario_arguments(parser: argparse.ArgumentParser, per_target: bool = False) -> None:
+    """The options of :data:`SCENARIO_OPTIONS`; with ``per_target``, those of
+    :data:`PER_TARGET_FIELDS` take one value or one per target (a list in the namespace)."""
     defaults = smcmc.ScenarioConfig()
     group = parser.add_argument_group(
         "scenario", "the paper's scenario by default (Section 'Parameters')"
     )
     for opt in SCENARIO_OPTIONS:
+        # The help shows the real default, read from ScenarioConfig so it cannot drift.
+        text = f"{opt.help} (default: {_fmt(getattr(defaults, opt.field))})"
+        extra: dict[str, Any] = {}
+        if per_target and opt.field in PER_TARGET_FIELDS:
+            extra["nargs"] = "+"
+            text += "; one value for every target, or one per target (as many as --prior rows)"
         group.add_argument(
             opt.flag,
             dest=opt.field,
             type=opt.type,
             metavar=opt.metavar,
             default=None,
-            # The help shows the real default, read from ScenarioConfig so it cannot drift.
-            help=f"{opt.help} (default: {_fmt(getattr(defaults, opt.field))})",
+            help=text,
+            **extra,
         )
     group.add_argument(
         "--clutter-map",
@@ -384,6 +398,7 @@ def _reject_given(args: argparse.Namespace, fields: Sequence[str], reason: str) 
         "scenario_seed": "--scenario-seed",
         "clutter_map": "--clutter-map",
         "truth": "--truth",
+        "prior": "--prior",
     }
     given = [flags.get(f, f) for f in fields if getattr(args, f, None) is not None]
     if given:
@@ -609,7 +624,8 @@ def _add_track_arguments(parser: argparse.ArgumentParser) -> None:
         "--truth",
         metavar="FILE",
         help="true states for the RMSE: .csv/.parquet with columns x,y,vx,vy, one row per scan "
-        "(optional 0-based scan column)",
+        "(optional 0-based scan column); of K targets one row per scan and target, columns "
+        "scan,target,x,y,vx,vy (as 'smcmc simulate --truth-out' writes them)",
     )
     data.add_argument(
         "--scenario-seed",
@@ -624,6 +640,16 @@ def _add_track_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="X,Y,VX,VY",
         help="prior mean of x_0 (default: --initial-state)",
+    )
+    data.add_argument(
+        "--prior",
+        metavar="FILE.csv",
+        default=None,
+        help="prior of x_0 of every target: a .csv table, one row per target, columns "
+        "x,y,vx,vy then var_x,var_y,var_vx,var_vy (diagonal) or c00..c33 (full 4x4). With a "
+        "--scans table its rows set the number of targets K; with a scenario archive it "
+        "replaces the archive's prior (same K). Replaces --prior-mean, --prior-cov and "
+        "--initial-state",
     )
 
     filt = parser.add_argument_group("filter")
@@ -660,7 +686,7 @@ def _add_track_arguments(parser: argparse.ArgumentParser) -> None:
     )
     _add_method_arguments(parser)
 
-    _add_scenario_arguments(parser)
+    _add_scenario_arguments(parser, per_target=True)
 
     out = parser.add_argument_group("output")
     out.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
@@ -679,6 +705,8 @@ class _TrackInput:
     data: dict[str, Any]
     scans: tuple[np.ndarray, ...]
     source: str
+    #: The number of targets ``K`` the model tracks.
+    n_targets: int = 1
 
 
 def _is_scenario_archive(path: Path) -> bool:
@@ -692,16 +720,33 @@ def _is_scenario_archive(path: Path) -> bool:
 
 
 def _track_input(args: argparse.Namespace) -> _TrackInput:
+    """The problem ``track`` runs on: a simulated scenario (one target), a scenario archive
+    (its ``K`` targets), or a scans table with the model options and a prior (``K`` the rows
+    of ``--prior``, one target without it). Every disagreement about ``K`` names its flags."""
     given = _scenario_given(args)
+    if args.prior is not None:
+        # --initial-state is the prior mean only with --scans (the truth's x_0 otherwise).
+        _reject_given(
+            args,
+            ["prior_mean", "prior_cov", *(["initial_state"] if args.scans is not None else [])],
+            "cannot be combined with --prior, whose table gives every target's prior mean and "
+            "covariance",
+        )
+    prior = None if args.prior is None else read_prior(args.prior, flag="--prior")
     truth = None if args.truth is None else read_truth(args.truth, "--truth")
     if args.scans is None:
         _reject_given(
             args, ["truth"], "applies only with --scans; a simulated scenario has its own"
         )
+        why = "the simulated scenario has one target (give --scans for several)"
+        _check_prior_targets(prior, 1, why)
+        given = _per_target_values(given, 1, why)
         seed = 0 if args.scenario_seed is None else args.scenario_seed
-        scenario = smcmc.simulate(_scenario_config(given), seed)
+        scenario = smcmc.simulate(_track_config(given, None), seed)
         if args.prior_mean is not None:
             scenario = dataclasses.replace(scenario, prior_mean=args.prior_mean)
+        if prior is not None:
+            scenario = dataclasses.replace(scenario, prior_mean=prior[0][0], prior_cov=prior[1][0])
         return _TrackInput({"scenario": scenario}, scenario.scans, f"simulated, seed {seed}")
 
     _reject_given(args, ["scenario_seed"], "applies only without --scans")
@@ -716,13 +761,28 @@ def _track_input(args: argparse.Namespace) -> _TrackInput:
         )
         with _naming_file(path):
             scenario = smcmc.load_scenario(path)
+        k = n_targets_of(scenario.model)
+        why = f"the scenario archive {str(path)!r} holds K = {k} target(s)"
+        _check_prior_targets(prior, k, why)
+        _check_truth_targets(truth, k, why)
+        if prior is not None:
+            # A one-target archive's prior is (4,) and (4, 4).
+            means, covs = prior if k > 1 else (prior[0][0], prior[1][0])
+            scenario = dataclasses.replace(scenario, prior_mean=means, prior_cov=covs)
         data: dict[str, Any] = {"scenario": scenario}
         if truth is not None:
             data["truth"] = truth
-        return _TrackInput(data, scenario.scans, str(path))
+        return _TrackInput(data, scenario.scans, _source(str(path), k), k)
 
+    k = 1 if prior is None else prior[0].shape[0]
+    why = (
+        f"the --prior table gives K = {k} target(s)" if prior is not None
+        else "without --prior one target is tracked (a --prior table gives one row per target)"
+    )
+    _check_truth_targets(truth, k, why)
+    given = _per_target_values(given, k, why)
     # Building the config validates every option and names the one that is wrong.
-    config = _scenario_config(given)
+    config = _track_config(given, prior)
     try:
         with _naming_file(path):
             scan_data = smcmc.read_scans(path, n_scans=given.get("n_steps"))
@@ -741,7 +801,81 @@ def _track_input(args: argparse.Namespace) -> _TrackInput:
     }
     if config.clutter_map is not None:
         _check_map_covers(config.clutter_map, scan_data.scans, args.clutter_map)
-    return _TrackInput(data, scan_data.scans, str(path))
+    return _TrackInput(data, scan_data.scans, _source(str(path), k), k)
+
+
+def _source(path: str, k: int) -> str:
+    return path if k == 1 else f"{path}, {k} targets"
+
+
+def _check_prior_targets(prior: tuple[np.ndarray, np.ndarray] | None, k: int, why: str) -> None:
+    if prior is not None and prior[0].shape[0] != k:
+        raise ValueError(
+            f"--prior: the table holds {prior[0].shape[0]} row(s), one per target, but {why}"
+        )
+
+
+def _check_truth_targets(truth: np.ndarray | None, k: int, why: str) -> None:
+    if truth is None:
+        return
+    got = truth.shape[1] if truth.ndim == 3 else 1
+    if got != k:
+        raise ValueError(
+            f"--truth: the table holds the states of {got} target(s), but {why}"
+        )
+
+
+def _per_target_values(given: dict[str, Any], k: int, why: str) -> dict[str, Any]:
+    """``given`` with the lists of :data:`PER_TARGET_FIELDS` as one value (one given) or as an
+    array of ``k`` (``k`` given); another count is an error naming the flag and ``why``."""
+    out = dict(given)
+    for field in PER_TARGET_FIELDS:
+        vals = out.get(field)
+        if not isinstance(vals, list):
+            continue
+        if len(vals) == 1:
+            out[field] = vals[0]
+        elif len(vals) == k:
+            out[field] = np.array(vals)
+        else:
+            raise ValueError(
+                f"{_flag_of(field)}: got {len(vals)} values, neither one (for every target) nor "
+                f"one per target: {why}"
+            )
+    return out
+
+
+#: A message about a config field (``lambda_target[1] must ...``, ``meas_cov: ...``).
+_FIELD_MESSAGE = re.compile(r"^(\w+)(\[\d+\])?[\s:]")
+
+
+def _track_config(
+    given: dict[str, Any], prior: tuple[np.ndarray, np.ndarray] | None
+) -> smcmc.ScenarioConfig:
+    """The config of ``track``'s model: the options given, with ``K`` targets the rows of
+    ``--prior`` (their means the initial states, their covariances the priors). An error
+    about a field names its flag."""
+    if prior is not None:
+        means, covs = prior
+        if means.shape[0] == 1:
+            given = {**given, "initial_state": means[0], "prior_cov": covs[0]}
+        else:
+            given = {
+                **given, "n_targets": means.shape[0], "initial_states": means, "prior_cov": covs,
+            }
+    try:
+        return _scenario_config(given)
+    except ValueError as exc:
+        msg = str(exc)
+        m = _FIELD_MESSAGE.match(msg)
+        field = None if m is None else m.group(1)
+        if msg.startswith("--") or field is None:
+            raise
+        if field in ("initial_states", "prior_cov") and prior is not None:
+            raise ValueError(f"--prior: {msg}") from None
+        if field in {o.field for o in SCENARIO_OPTIONS}:
+            raise ValueError(f"{_flag_of(field)}: {msg}") from None
+        raise
 
 
 def _check_map_covers(cmap: ClutterMap, scans: Sequence[np.ndarray], path: str) -> None:
@@ -831,14 +965,14 @@ def _run_track(args: argparse.Namespace) -> int:
         # Fail on a bad figure name or an unwritable folder before the tracking, not after it.
         plot_path = plotting.check_figure_path(args.plot, flag="--plot", writable=True)
     inp = _track_input(args)
+    _check_methods_track_targets(args, inp.n_targets)
     show = not args.no_progress and not args.json and sys.stderr.isatty()
     iters = _iteration_options(args)
     _check_track_memory(inp, method_names, args, iters, plot=plot_path is not None)
     results = []
     model = inp.data["scenario"].model if "scenario" in inp.data else inp.data["model"]
     for m in method_names:
-        # With the model actually tracked: a clutter map's kernels are compiled apart.
-        warm_up(m, _method_options(m, args), measurement=model.measurement)
+        _warm_up(m, _method_options(m, args), inp, model)
         with _progress(len(inp.scans), m, show) as tick:
             results.append(
                 smcmc.track(
@@ -875,6 +1009,50 @@ def _run_track(args: argparse.Namespace) -> int:
         if not args.json:
             print(f"figure written to {plot_path}")
     return 0
+
+
+def _check_methods_track_targets(args: argparse.Namespace, k: int) -> None:
+    """With ``K > 1`` targets every method run must be one of ``MULTI_TARGET_METHODS``."""
+    from smcmc.tracking import MULTI_TARGET_METHODS
+
+    if k == 1:
+        return
+    allowed = ", ".join(sorted(MULTI_TARGET_METHODS))
+    for flag, names in (("--method", [args.method]), ("--compare", args.compare or [])):
+        for m in names:
+            if m not in MULTI_TARGET_METHODS:
+                raise ValueError(
+                    f"{flag} {m}: tracks one target, and the input has K = {k} targets; use one "
+                    f"of: {allowed}"
+                )
+
+
+def _warm_up(m: str, options: dict[str, Any], inp: _TrackInput, model: Any) -> None:
+    """Compile (or load) the kernels of method ``m`` before its timed run.
+
+    :func:`smcmc.filters.warm_up` tracks a tiny one-target problem with a stand-in of the
+    measurement model's class (``warm_up_model``), which the superposition model of several
+    targets does not provide; its kernels are compiled instead by a short run on the first
+    scan of the problem itself (same model, options and record types).
+    """
+    from smcmc.multitarget import MultiTargetLikelihood
+
+    if not isinstance(model.measurement, MultiTargetLikelihood):
+        # With the model actually tracked: a clutter map's kernels are compiled apart.
+        warm_up(m, options, measurement=model.measurement)
+        return
+    src = inp.data["scenario"] if "scenario" in inp.data else None
+    smcmc.track(
+        method=m,
+        seed=0,
+        n_iter=10,
+        n_burn=2,
+        scans=inp.scans[:1],
+        model=model,
+        prior_mean=src.prior_mean if src is not None else inp.data["prior_mean"],
+        prior_cov=src.prior_cov if src is not None else inp.data["prior_cov"],
+        **options,
+    )
 
 
 def _track_json(results: Sequence[smcmc.TrackResult], compare: bool) -> str:

@@ -241,7 +241,8 @@ def _from_columns(cols: dict, where: str, n_scans: int | None) -> ScanData:
 READ_BYTES_PER_SCAN = 320.0
 
 
-# Truth tables: columns x, y, vx, vy, one row per scan, optional 0-based scan column.
+# Truth tables: columns x, y, vx, vy, one row per scan, optional 0-based scan column; with
+# several targets one row per scan and target, columns scan, target, x, y, vx, vy.
 
 TRUTH_COLUMNS = ("x", "y", "vx", "vy")
 TRUTH_FORMATS = (".csv", ".parquet")
@@ -288,16 +289,19 @@ def read_truth(path: str | Path, flag: str = "truth") -> np.ndarray:
 
     Returns
     -------
-    ndarray, shape (T, 4)
+    ndarray, shape (T, 4) or (T, K, 4)
         Rows in scan order: sorted by the ``scan`` column if there is one, which must then hold
-        each of ``0 .. T-1`` exactly once.
+        each of ``0 .. T-1`` exactly once. A table with a ``target`` column (0-based) holds
+        ``K`` targets, one row per scan and target, as :func:`write_truth` writes them: it
+        needs the ``scan`` column, and the two must hold every pair of scan ``0 .. T-1`` and
+        target ``0 .. K-1`` exactly once (in any row order).
 
     Raises
     ------
     ValueError
         Missing file, unknown suffix, missing, non-numeric or non-finite columns, a bad
-        ``scan`` column, or a ``target`` column (the truth of several targets, which this
-        one-target reader does not take); the message starts with ``flag``.
+        ``scan`` column, or a ``target`` column without a ``scan`` column or whose pairs with
+        it are not complete and unique; the message starts with ``flag``.
     """
     import pandas as pd
 
@@ -315,13 +319,9 @@ def read_truth(path: str | Path, flag: str = "truth") -> np.ndarray:
     missing = [c for c in TRUTH_COLUMNS if c not in cols]
     if missing:
         raise ValueError(f"{where}: missing column(s) {', '.join(missing)}; need x, y, vx, vy")
-    if "target" in cols:
-        raise ValueError(
-            f"{where}: has a 'target' column, the truth of several targets; one target's truth "
-            "has one row per scan"
-        )
-
     truth = np.column_stack([_numeric(cols, c, where) for c in TRUTH_COLUMNS])
+    if "target" in cols:
+        return _truth_of_targets(truth, cols, where)
     if "scan" in cols:
         scan = _numeric(cols, "scan", where)
         if not np.array_equal(np.sort(scan), np.arange(scan.size)):
@@ -332,6 +332,36 @@ def read_truth(path: str | Path, flag: str = "truth") -> np.ndarray:
     if truth.shape[0] == 0:
         raise ValueError(f"{where}: holds no rows")
     return truth
+
+
+def _truth_of_targets(truth: np.ndarray, cols: dict, where: str) -> np.ndarray:
+    """The ``(T, K, 4)`` truth of a table with ``scan`` and ``target`` columns."""
+    if "scan" not in cols:
+        raise ValueError(
+            f"{where}: has a 'target' column (the truth of several targets) but no 'scan' "
+            "column; give one row per scan and target with columns scan, target, x, y, vx, vy"
+        )
+    if truth.shape[0] == 0:
+        raise ValueError(f"{where}: holds no rows")
+    index = {}
+    for name in ("scan", "target"):
+        col = _numeric(cols, name, where)
+        if np.any(col < 0) or np.any(col != np.round(col)):
+            raise ValueError(f"{where}: column {name!r} must hold non-negative integers")
+        if col.max() > MAX_SCAN_INDEX:
+            raise ValueError(
+                f"{where}: column {name!r} holds {col.max():g}, above {MAX_SCAN_INDEX}"
+            )
+        index[name] = col.astype(np.int64)
+    t, k = int(index["scan"].max()) + 1, int(index["target"].max()) + 1
+    key = index["scan"] * k + index["target"]
+    if key.size != t * k or not np.array_equal(np.sort(key), np.arange(t * k)):
+        raise ValueError(
+            f"{where}: columns 'scan' and 'target' must hold every pair of a scan 0 .. {t - 1} "
+            f"and a target 0 .. {k - 1} exactly once ({t * k} rows), got {key.size} rows"
+            + ("" if key.size != t * k else " with repeated pairs")
+        )
+    return truth[np.argsort(key, kind="stable")].reshape(t, k, STATE_DIM)
 
 
 # Prior tables: one row per target, the mean x, y, vx, vy then its covariance.
