@@ -972,7 +972,9 @@ def _run_track(args: argparse.Namespace) -> int:
     results = []
     model = inp.data["scenario"].model if "scenario" in inp.data else inp.data["model"]
     for m in method_names:
-        _warm_up(m, _method_options(m, args), inp, model)
+        # With the model actually tracked: a clutter map's or several targets' kernels are
+        # compiled apart.
+        warm_up(m, _method_options(m, args), measurement=model.measurement)
         with _progress(len(inp.scans), m, show) as tick:
             results.append(
                 smcmc.track(
@@ -1025,34 +1027,6 @@ def _check_methods_track_targets(args: argparse.Namespace, k: int) -> None:
                     f"{flag} {m}: tracks one target, and the input has K = {k} targets; use one "
                     f"of: {allowed}"
                 )
-
-
-def _warm_up(m: str, options: dict[str, Any], inp: _TrackInput, model: Any) -> None:
-    """Compile (or load) the kernels of method ``m`` before its timed run.
-
-    :func:`smcmc.filters.warm_up` tracks a tiny one-target problem with a stand-in of the
-    measurement model's class (``warm_up_model``), which the superposition model of several
-    targets does not provide; its kernels are compiled instead by a short run on the first
-    scan of the problem itself (same model, options and record types).
-    """
-    from smcmc.multitarget import MultiTargetLikelihood
-
-    if not isinstance(model.measurement, MultiTargetLikelihood):
-        # With the model actually tracked: a clutter map's kernels are compiled apart.
-        warm_up(m, options, measurement=model.measurement)
-        return
-    src = inp.data["scenario"] if "scenario" in inp.data else None
-    smcmc.track(
-        method=m,
-        seed=0,
-        n_iter=10,
-        n_burn=2,
-        scans=inp.scans[:1],
-        model=model,
-        prior_mean=src.prior_mean if src is not None else inp.data["prior_mean"],
-        prior_cov=src.prior_cov if src is not None else inp.data["prior_cov"],
-        **options,
-    )
 
 
 def _track_json(results: Sequence[smcmc.TrackResult], compare: bool) -> str:
@@ -1115,7 +1089,7 @@ def _check_track_memory(
     kept: list[limits.Need] = []
     for m in method_names:
         opts = {"n_particles": DEFAULT_N_PARTICLES, **_method_options(m, args)}
-        needs = limits.track_needs(n_points, m, n_iter, n_burn, opts)
+        needs = limits.track_needs(n_points, m, n_iter, n_burn, opts, n_targets=inp.n_targets)
         scans = [n for n in needs if n.name == "scans"]
         if sum(n.nbytes for n in scans) > sum(n.nbytes for n in data):
             data = scans

@@ -267,11 +267,17 @@ def simulation_needs(config, write: str | None = None) -> list[Need]:
     ]
 
 
+#: Per point of the largest scan and per target: the multi-target kernels' current and
+#: proposed shares (two float64, :class:`smcmc.kernels.multitarget.Cache`).
+MULTI_BYTES_PER_POINT_TARGET = 16.0
+
+
 def track_needs(
     n_points: Sequence[int] | np.ndarray, method: str, n_iter: int, n_burn: int, options: dict,
-    label: str | None = None,
+    label: str | None = None, n_targets: int = 1,
 ) -> list[Need]:
-    """The memory of one :func:`smcmc.track` run over scans of ``n_points`` points each."""
+    """The memory of one :func:`smcmc.track` run over scans of ``n_points`` points each, for
+    ``n_targets`` targets (the kept samples and the per-target shares grow with it)."""
     sizes = np.asarray(n_points, dtype=np.float64)
     t = float(sizes.size)
     total = float(sizes.sum()) if sizes.size else 0.0
@@ -282,7 +288,8 @@ def track_needs(
         Need(
             "scans",
             f"{_count(total)} points in {_count(t)} scans, up to {_count(m_max)} a scan",
-            total * TRACK_BYTES_PER_POINT + m_max * TRACK_BYTES_PER_SCAN_POINT.get(kind, 160.0),
+            total * TRACK_BYTES_PER_POINT + m_max * TRACK_BYTES_PER_SCAN_POINT.get(kind, 160.0)
+            + (m_max * n_targets * MULTI_BYTES_PER_POINT_TARGET if n_targets > 1 else 0.0),
         ),
         Need("scans", f"{_count(t)} scans", t * TRACK_BYTES_PER_SCAN),
     ]
@@ -300,7 +307,7 @@ def track_needs(
             "n_iter",
             f"{_count(n_iter)} iterations ({_count(kept)} kept samples) in each of {_count(t)} "
             f"scans (method {label})",
-            t * (kept * TRACK_BYTES_PER_KEPT + n_iter * per_iter)
+            t * (kept * n_targets * TRACK_BYTES_PER_KEPT + n_iter * per_iter)
             + n_iter * TRACK_BYTES_PER_SCAN_ITER,
         ))
     return needs
@@ -414,7 +421,8 @@ MAX_EXACT_INTEGER = 2.0**53
 
 
 def check_track(
-    n_points: Sequence[int] | np.ndarray, method: str, n_iter: int, n_burn: int, options: dict
+    n_points: Sequence[int] | np.ndarray, method: str, n_iter: int, n_burn: int, options: dict,
+    n_targets: int = 1,
 ) -> None:
     """The checks of :func:`smcmc.track` that depend on the data's size: memory, and a batch
     growth ``gamma`` whose schedule stays an integer (``gamma M_k <= 2^53``)."""
@@ -431,7 +439,8 @@ def check_track(
     if "delta" in options and "p" in options and m_max > 0:
         _check_look_deltas(options["delta"], options["p"], float(options.get("gamma", 2.0)),
                            m_max)
-    check_memory("tracking", track_needs(sizes, method, n_iter, n_burn, options))
+    check_memory("tracking", track_needs(sizes, method, n_iter, n_burn, options,
+                                         n_targets=n_targets))
 
 
 #: ``log(3 / delta_w)`` must stay below this: ``delta_w`` then neither underflows to 0 nor

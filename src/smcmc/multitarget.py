@@ -149,6 +149,14 @@ class MultiTargetLikelihood:
             arr.setflags(write=False)
         return kt.Targets(prec, a, radius, cut2, c)
 
+    @classmethod
+    def warm_up_model(cls, uniform: PoissonClutterLikelihood) -> MultiTargetLikelihood:
+        """A model of this class for :func:`smcmc.filters.warm_up`'s tiny one-target problem:
+        ``uniform`` as one target. The kernels' numba types do not depend on ``K`` (records of
+        arrays, particles ``(N, K, 4)``), so what it compiles serves every ``K``."""
+        return cls([uniform.lambda_target], uniform.meas_cov, uniform.lambda_clutter,
+                   uniform.clutter_area)
+
     def __repr__(self) -> str:
         where = f"clutter_map={self.clutter_map!r}" if self.clutter_map is not None else (
             f"lambda_clutter={self.lambda_clutter:g}, clutter_area={self.clutter_area:g}"

@@ -110,7 +110,8 @@ def track(
         raise ValueError(f"n_burn must be < n_iter ({n_iter}), got {n_burn}")
     opts = registry.resolve_options(method, dict(options), problem)
     # Sizes against the memory they imply (smcmc.limits), before anything is allocated.
-    limits.check_track(problem.n_points, method, n_iter, int(n_burn), opts)
+    limits.check_track(problem.n_points, method, n_iter, int(n_burn), opts,
+                       n_targets=problem.n_targets)
     base = seeds.root(seed)
     tick = progress if progress is not None else (lambda k: None)
     start = time.perf_counter()
