@@ -181,8 +181,16 @@ def _truncate(p: Path) -> None:
 
 
 def _flip_middle(p: Path) -> None:
+    import pyarrow.parquet as pq
+
+    # A byte in the middle of the largest column chunk's pages, found from the footer: a fixed
+    # offset in the file can fall between chunks (the page index), which no reader looks at.
+    md = pq.ParquetFile(p).metadata
+    chunks = [md.row_group(0).column(c) for c in range(md.num_columns)]
+    big = max(chunks, key=lambda c: c.total_compressed_size)
+    start = big.dictionary_page_offset if big.has_dictionary_page else big.data_page_offset
     data = bytearray(p.read_bytes())
-    data[len(data) // 3] ^= 0xFF  # inside a data page: its checksum no longer matches
+    data[start + big.total_compressed_size // 2] ^= 0xFF  # its page checksum no longer matches
     p.write_bytes(bytes(data))
 
 

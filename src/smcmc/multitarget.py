@@ -171,11 +171,28 @@ def _named(name: str, cov: np.ndarray) -> np.ndarray:
     return v.spd_matrix(name, cov, MEAS_DIM)
 
 
+def indexable(meas) -> bool:
+    """Whether the multi-target kernels (and their index) compute ``meas``'s likelihood: the
+    superposition model, and the one-target models it contains (uniform clutter, a clutter
+    map). Another registered measurement model has formulas of its own, reached only through
+    the measurement interface."""
+    from smcmc.clutter_map import MappedClutterLikelihood
+
+    return type(meas) in (MultiTargetLikelihood, PoissonClutterLikelihood,
+                          MappedClutterLikelihood)
+
+
 def targets_record(meas, zx: np.ndarray, zy: np.ndarray, index: bool) -> kt.Targets:
     """The :class:`~smcmc.kernels.targets.Targets` record of a scan under ``meas``: its own for
     a :class:`MultiTargetLikelihood`, and for a one-target model (uniform clutter or a clutter
     map) that of the same model as one target, so that the multi-target kernels (and their
-    index) serve one target too."""
+    index) serve one target too. ``ValueError`` for a model they do not compute
+    (:func:`indexable`)."""
+    if not indexable(meas):
+        raise ValueError(
+            f"the multi-target kernels do not compute the likelihood of "
+            f"{type(meas).__name__}; track it with index=False"
+        )
     if not isinstance(meas, MultiTargetLikelihood):
         meas = _as_one_target(meas)
     return meas.scan_record(zx, zy, index=index)

@@ -405,13 +405,16 @@ def write_task(out_dir: str | Path, record: dict[str, Any]) -> Path:
     frame = pd.DataFrame([record])
     if frame["gradient_evaluations"].isna().all():
         frame["gradient_evaluations"] = frame["gradient_evaluations"].astype("Int64")
-    # What DataFrame.to_parquet(index=False) writes, plus the stamp and the checksums.
+    # What DataFrame.to_parquet(index=False) writes, plus the stamp and the checksums, less the
+    # min/max statistics: of a one-row file they repeat every value in page headers, which no
+    # checksum covers and no reader of a whole file needs.
     table = pa.Table.from_pandas(frame, preserve_index=False)
     stamp = json.dumps(identity(record), sort_keys=True).encode()
     table = table.replace_schema_metadata({**(table.schema.metadata or {}), IDENTITY_KEY: stamp})
     atomic_write(
         path,
-        lambda tmp: pq.write_table(table, tmp, compression="snappy", write_page_checksum=True),
+        lambda tmp: pq.write_table(table, tmp, compression="snappy", write_page_checksum=True,
+                                   write_statistics=False),
     )
     return path
 

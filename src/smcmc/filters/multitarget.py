@@ -21,7 +21,9 @@ INDEX = Option(
     "index", "bool", True,
     "spatial index: a move visits only the points within the cut-off of the moved target's "
     "current or proposed position, beyond which no term changes by more than the sum's "
-    "rounding (the decisions of the full sums); False sums over every point",
+    "rounding (the decisions of the full sums); False sums over every point, as does a "
+    "measurement model of your own (the index knows uniform clutter, clutter maps and several "
+    "targets)",
 )
 MOVES = Option(
     "moves", "choice", "per-target",

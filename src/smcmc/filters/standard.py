@@ -8,6 +8,7 @@ from smcmc.filters.common import PROPOSAL_COV, _acceptance, _chain, chain_settin
 from smcmc.filters.multitarget import INDEX, MOVES, is_multi, run_multi
 from smcmc.filters.registry import register
 from smcmc.kernels.smcmc import standard_scan
+from smcmc.multitarget import indexable
 from smcmc.problem import Problem
 
 
@@ -17,9 +18,10 @@ from smcmc.problem import Problem
     "targets; spatial index",
 )
 def _run_standard(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
-    if opts["index"] or is_multi(problem):
+    if is_multi(problem) or (opts["index"] and indexable(problem.model.measurement)):
         return run_multi(problem, base, n_iter, n_burn, opts, tick, delayed=False)
-    # One target, no index: Algorithm 1 through the one-target measurement interface.
+    # One target without the index, or a measurement model the index does not know (whose
+    # formulas only the measurement interface reaches): Algorithm 1 on every point.
     chain = chain_settings(n_iter, n_burn, opts)
 
     def scan(k, prev, motion, rng):
