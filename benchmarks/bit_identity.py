@@ -1,4 +1,5 @@
-"""Fingerprints of every single-target method's numbers, to check a refactor changes no bit.
+"""Fingerprints of every method's numbers (one target, and several), to check a refactor
+changes no bit.
 
 Usage::
 
@@ -21,6 +22,7 @@ from typing import Any
 import numpy as np
 
 import smcmc
+from smcmc.presets import preset
 
 #: (label, scenario config, track keywords). Small enough to run in well under a minute, and
 #: covering every method, both variants, the guard's paths, empty scans and irregular times.
@@ -38,6 +40,13 @@ CASES: tuple[tuple[str, dict[str, Any], dict[str, Any]], ...] = (
     ("laplace-lowrate", {"lambda_target": 5.0}, {"method": "laplace"}),
     ("kalman", {"lambda_clutter": 0.0}, {"method": "kalman"}),
     ("standard-noclutter", {"lambda_clutter": 0.0}, {"method": "standard"}),
+    ("standard-full", {}, {"method": "standard", "index": False}),
+    ("standard-k2", {"preset": "parallel", "lambda_target": 100.0}, {"method": "standard"}),
+    ("standard-k2-joint", {"preset": "parallel", "lambda_target": 100.0},
+     {"method": "standard", "moves": "joint"}),
+    ("delayed-k2", {"preset": "crossing", "lambda_target": 100.0}, {"method": "delayed"}),
+    ("standard-k3-full", {"preset": "swarm", "n_targets": 3, "lambda_target": 100.0},
+     {"method": "standard", "index": False}),
 )
 N_STEPS = 6
 N_ITER, N_BURN = 200, 50
@@ -57,7 +66,12 @@ def _digest(value: Any) -> str:
 def fingerprints() -> dict[str, dict[str, str]]:
     out = {}
     for i, (label, config, kwargs) in enumerate(CASES):
-        sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=N_STEPS, **config), seed=100 + i)
+        if "preset" in config:
+            params = {k: v for k, v in config.items() if k != "preset"}
+            cfg = preset(config["preset"], n_steps=N_STEPS, **params)
+        else:
+            cfg = smcmc.ScenarioConfig(n_steps=N_STEPS, **config)
+        sc = smcmc.simulate(cfg, seed=100 + i)
         # An irregular time grid and an empty scan exercise the interval and empty-scan paths.
         times = np.cumsum(np.r_[1.0, np.linspace(0.5, 1.5, N_STEPS - 1)])
         scans = [s.copy() for s in sc.scans]
