@@ -487,9 +487,11 @@ def format_table(summary: pd.DataFrame, info: dict[str, Any] | None = None) -> s
 # --- a study's cells, side by side ------------------------------------------------------------
 
 #: Columns of a study task record that are not per-run scalars (per-scan arrays, options, the
-#: hash of the whole study): left out of ``raw.csv``.
+#: hash of the whole study; with several targets the per-scan GOSPA and the per-target RMSE):
+#: left out of ``raw.csv``.
 _NON_SCALAR = (
     "study_hash", "est_x", "est_y", "truth_x", "truth_y", "rmse", "n_points", "nees", "options",
+    "gospa_scan", "assigned_rmse",
 )
 
 
@@ -573,9 +575,10 @@ def run_study_suite(
         row.update({f"machine_{k}": val for k, val in info.items()})
         rows.append(row)
         _write_csv(pd.DataFrame(rows), path)
+        gospa = f", GOSPA {row['gospa']:.4f}" if "gospa" in row else ""
         say(
             f"{t.setting_label} {t.method_label} seed={t.run}: {row['seconds']:.3f} s, "
-            f"RMSE {row['mean_rmse']:.4f}, NEES {row['nees_mean']:.2f}"
+            f"RMSE {row['mean_rmse']:.4f}{gospa}, NEES {row['nees_mean']:.2f}"
         )
     # Read back what was written, so that a fresh and a resumed call return the same types.
     raw = pd.read_csv(path, dtype=labels)
@@ -618,28 +621,52 @@ def _check_study_params(out: Path, study, tasks) -> None:
 def format_study_table(
     summary: pd.DataFrame, reference: str, info: dict[str, Any] | None = None
 ) -> str:
-    """The printed table of :func:`run_study_suite`: one line per (cell, method)."""
-    from smcmc.experiments.summary import sweep_rows
+    """The printed table of :func:`run_study_suite`: one line per (cell, method).
 
-    head, rows = sweep_rows(summary, reference)
-    widths = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(head)]
+    A study of several targets (a summary with GOSPA columns) adds a second table
+    (:func:`smcmc.experiments.summary.targets_rows`: GOSPA paired with the reference, its
+    parts, label swaps, D, time ratio), what its columns are, and where the cells hold two or
+    more values of ``K`` the log-log slope of seconds per scan against ``K`` per method.
+    """
+    from smcmc.experiments.summary import (
+        TARGETS_NOTE,
+        slope_lines,
+        sweep_rows,
+        targets_rows,
+    )
+
     lines = []
     if info:
         lines.append(
             f"machine: {info['cores']} cores, {info['cpu']}, Python {info['python']}, "
             f"numpy {info['numpy']}, numba {info['numba']}"
         )
+    lines += _aligned(*sweep_rows(summary, reference))
+    if "gospa" in summary:
+        lines += ["", "several targets:"]
+        lines += _aligned(*targets_rows(summary, reference))
+        lines += ["", TARGETS_NOTE.format(ref=reference)]
+        slopes = slope_lines(summary)
+        if slopes:
+            lines += ["", *slopes]
+    return "\n".join(lines)
+
+
+def _aligned(head: list[str], rows: list[list[str]]) -> list[str]:
+    """A text table: the first two columns left-aligned, the others right-aligned, a blank
+    line between cells."""
+    widths = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(head)]
 
     def line(cells: list[str]) -> str:
         first = [c.ljust(w) for c, w in zip(cells[:2], widths[:2], strict=True)]
         rest = [c.rjust(w) for c, w in zip(cells[2:], widths[2:], strict=True)]
         return "  ".join(first + rest)
 
-    lines += [line(head), "-" * len(line(head))]
+    lines = [line(head), "-" * len(line(head))]
     previous = None
     for r in rows:
         if previous is not None and r[0] != previous:
             lines.append("")
         lines.append(line(r))
         previous = r[0]
-    return "\n".join(lines)
+    return lines

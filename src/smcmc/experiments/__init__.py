@@ -8,7 +8,8 @@ Typical use::
 
 Modules: :mod:`~smcmc.experiments.study` (schema and validation), :mod:`.tasks` (one task and
 its seeds), :mod:`.runner` (backends, resume), :mod:`.store` (results folder),
-:mod:`.summary` (tables), :mod:`.plots`, :mod:`.report`, :mod:`.commands` (CLI glue).
+:mod:`.summary` (tables), :mod:`.plots`, :mod:`.report`, :mod:`.commands` (CLI glue),
+:mod:`.baselines` (study methods outside :func:`smcmc.track`: ``cluster-track``).
 """
 
 from smcmc.experiments.report import write_report

@@ -6,12 +6,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from smcmc.experiments import store
 from smcmc.experiments.plots import plot_study
 from smcmc.experiments.study import QUICK_LABEL
-from smcmc.experiments.summary import finite_rows, format_pm, runs_cell, summary_table, sweep_rows
+from smcmc.experiments.summary import (
+    TARGETS_NOTE,
+    finite_rows,
+    format_pm,
+    runs_cell,
+    slope_lines,
+    summary_table,
+    sweep_rows,
+    targets_rows,
+)
 from smcmc.io import atomic_write
 
 FIGURES_DIR = "figures"
@@ -157,6 +167,9 @@ def render(
         f"in the records (tasks written before these metrics existed). time: median over runs "
         f"of the paired wall-time ratio to `{reference}`.",
         "",
+    ]
+    lines += _targets_lines(table, reference)
+    lines += [
         "## Parameters",
         "",
     ]
@@ -169,6 +182,22 @@ def render(
         lines += ["", f"Results were computed over {n_inv} invocations; versions of the last."]
     lines += _problem_lines(scan)
     return "\n".join(lines) + "\n"
+
+
+def _targets_lines(table: pd.DataFrame, reference: str) -> list[str]:
+    """The section of a study of several targets (records with GOSPA): its table, what the
+    columns are, and the slope of the cost against ``K``; nothing for one-target studies."""
+    if table.empty or "gospa" not in table:
+        return []
+    head, rows = targets_rows(table, reference)
+    lines = ["## Several targets", ""]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    lines += ["", TARGETS_NOTE.format(ref=f"`{reference}`") + ".", ""]
+    slopes = slope_lines(table)
+    if slopes:
+        lines += ["```", *slopes, "```", ""]
+    return lines
 
 
 def _integrity_lines(scan: store.FolderScan | None) -> list[str]:
@@ -304,9 +333,18 @@ def _steps(settings) -> str:
     return "/".join(map(str, steps))
 
 
+#: Longest parameter value written out in the report; a longer one (the initial states of a
+#: swarm) is shown by its shape (study.json holds every value).
+LONGEST_VALUE = 120
+
+
 def _fmt_value(x: Any) -> str:
     if isinstance(x, float):
         return f"{x:.6g}"
-    return str(x)
+    text = str(x)
+    if isinstance(x, list) and len(text) > LONGEST_VALUE:
+        shape = np.shape(x)
+        return "array of shape (" + ", ".join(map(str, shape)) + ") (see study.json)"
+    return text
 
 

@@ -88,6 +88,7 @@ def tasks_of(study: Study) -> list[Task]:
         "runs", f"{study.runs:,} runs x {per_run} tasks a run", study.runs * per_run
         * limits.TASK_BYTES,
     )])
+    several = study.several_targets
     out = []
     for s in resolved:
         for r in range(study.runs):
@@ -107,6 +108,7 @@ def tasks_of(study: Study) -> list[Task]:
                         n_iter=s.n_iter,
                         n_burn=s.n_burn,
                         options=s.options[m.label],
+                        several_targets=several,
                     )
                 )
     return out

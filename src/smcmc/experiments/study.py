@@ -1,9 +1,11 @@
 """Studies as data: the TOML schema, its strict validation, and the resolved parameter grid.
 
 A study compares tracking methods over a list of *settings* (one value of the swept parameter
-each), on ``runs`` independent simulated scenarios per setting. The paper's three studies and
-the regime sweep (``regimes``) ship as ``studies/*.toml`` inside this package; a user writes
-their own with the same schema.
+each), on ``runs`` independent simulated scenarios per setting. The paper's three studies, the
+regime sweep (``regimes``) and the studies of several targets (``targets``: cost against K;
+``separation``: two targets from overlapping to apart, with the cluster-then-track baseline;
+``lowrate``: five targets with few points each) ship as ``studies/*.toml`` inside this package;
+a user writes their own with the same schema.
 
 Schema
 ------
@@ -37,7 +39,30 @@ Top level (unknown keys are an error)::
     settings = ["250"]           # only these settings (their seeds are those of the full study)
     n_particles = 2000           # any key allowed in [base], applied last (after QUICK_OVERRIDES)
 
-An entry of ``methods`` is a method name accepted by :func:`smcmc.track`, or a table with
+Several targets
+---------------
+A setting describes ``K > 1`` targets in one of two ways (both in any table that takes
+scenario parameters: ``[base]``, a setting, ``[quick]``)::
+
+    preset = "parallel"          # a scenario preset of smcmc.presets: crossing, parallel, swarm
+    separation = 3.0             #   with its own keywords (separation, angle, heading, speed,
+    n_targets = 2                #   layout_seed) and any ScenarioConfig field it takes
+
+    n_targets = 2                # or the fields themselves: K, one initial state per target,
+    initial_states = [[-10.0, -10.0, 1.0, 1.0], [10.0, -10.0, -1.0, 1.0]]
+    lambda_target = [500.0, 50.0]   # a number (every target) or one per target; meas_cov and
+    truth_noise = false             #   prior_cov likewise as (2, 2) / (K, 2, 2), (4, 4) / (K, 4, 4)
+
+A preset places the targets itself (it refuses ``initial_states``); a preset keyword without
+``preset`` is an error, and so is a per-target array of the wrong length (the message names
+the field). The resolved scenario (and the hash) is the preset's :class:`ScenarioConfig`, so a
+study of one target resolves exactly as before. When any setting of a study has ``K > 1``,
+every task record of the study carries the multi-target metrics (GOSPA and its parts, label
+swaps, per-target RMSE after assignment; see :mod:`smcmc.experiments.tasks`), at ``K = 1``
+too, so that its cells compare.
+
+An entry of ``methods`` is a method name accepted by :func:`smcmc.track` or a baseline of
+:mod:`smcmc.experiments.baselines` (``"cluster-track"``), or a table with
 keys ``method``, ``label`` (default: ``method``) and ``options`` to run one method with options
 of its own, written inline on one line
 (``{ method = "subsampled", label = "sub-df", options = { bound = "data-free" } }``) or, for
@@ -75,7 +100,8 @@ from typing import Any
 import numpy as np
 
 from smcmc import _validation as v
-from smcmc import filters
+from smcmc import filters, presets
+from smcmc.experiments import baselines
 from smcmc.scenario import ScenarioConfig
 
 #: Bumped whenever the meaning of a resolved parameter or of a task record changes, so that old
@@ -95,6 +121,11 @@ _METHOD_KEYS = ("method", "label", "options", "settings", "optional")
 
 # Kinds checked before values: "int" (not bool), "number" (int or float, not bool), "array"
 # (nested list of numbers), "number|array", "str", "bool".
+#: Fields whose default is None: what they are when given (TOML has no null).
+_NONE_KINDS = {"cluster_angle": "number", "initial_states": "array"}
+#: Per-target fields of K > 1 targets that take a number (the same for every target) or an
+#: array of one value per target; meas_cov and prior_cov are arrays either way.
+_PER_TARGET_KINDS = {"lambda_target": "number|array"}
 _SCENARIO_KINDS: dict[str, str] = {}
 for _f in dataclasses.fields(ScenarioConfig):
     if _f.name == "clutter_map":
@@ -102,12 +133,37 @@ for _f in dataclasses.fields(ScenarioConfig):
         # study that names it is told the parameters it may set.
         continue
     _d = _f.default if _f.default is not dataclasses.MISSING else _f.default_factory()  # type: ignore[misc]
-    # A field whose default is None (cluster_angle) is a number when given: TOML has no null.
-    _SCENARIO_KINDS[_f.name] = (
-        "int"
-        if isinstance(_d, int)
-        else "number" if isinstance(_d, float) or _d is None else "array"
-    )
+    if _f.name in _PER_TARGET_KINDS:
+        _SCENARIO_KINDS[_f.name] = _PER_TARGET_KINDS[_f.name]
+    elif _d is None:
+        _SCENARIO_KINDS[_f.name] = _NONE_KINDS[_f.name]
+    elif isinstance(_d, bool):
+        _SCENARIO_KINDS[_f.name] = "bool"
+    else:
+        _SCENARIO_KINDS[_f.name] = (
+            "int" if isinstance(_d, int) else "number" if isinstance(_d, float) else "array"
+        )
+
+
+def _preset_kinds() -> dict[str, str]:
+    """The keywords of the scenario presets (:mod:`smcmc.presets`) that are not
+    :class:`ScenarioConfig` fields (``separation``, ``layout_seed``, ...), with their kinds,
+    read from the presets' signatures; and ``preset`` itself, the preset's name."""
+    out = {"preset": "str"}
+    for name in presets.PRESETS:
+        for p in inspect.signature(getattr(presets, name)).parameters.values():
+            if p.kind is not p.KEYWORD_ONLY or p.name in _SCENARIO_KINDS:
+                continue
+            d = p.default
+            out.setdefault(
+                p.name,
+                "bool" if isinstance(d, bool) else "int" if isinstance(d, int) else "number",
+            )
+    return out
+
+
+#: ``preset`` and the presets' own keywords.
+_PRESET_KINDS = _preset_kinds()
 _SAMPLER_KINDS = {"n_iter": "int", "n_burn": "int"}
 
 
@@ -128,13 +184,28 @@ class _Declared(Mapping):
         return len(self._table())
 
 
+def _all_options() -> dict[str, Any]:
+    """Every declared option: the methods' of :func:`smcmc.track`, then the baselines'."""
+    return {**filters.all_options(), **baselines.all_options()}
+
+
+def study_methods() -> tuple[str, ...]:
+    """The method names a study may list: :func:`smcmc.track`'s, then the baselines of
+    :mod:`smcmc.experiments.baselines` (``cluster-track``)."""
+    return (*filters.methods(), *baselines.names())
+
+
 #: Kind of every method option (``"number"``, ``"bool"`` ...), from its declaration.
 _OPTION_KINDS: Mapping[str, str] = _Declared(
-    lambda: {name: o.study_kind for name, o in filters.all_options().items()}
+    lambda: {name: o.study_kind for name, o in _all_options().items()}
 )
-#: Which options each method takes, as :mod:`smcmc.filters` registered them.
+#: Which options each method takes, as :mod:`smcmc.filters` registered them (and the
+#: baselines declare theirs).
 METHOD_OPTIONS: Mapping[str, frozenset[str]] = _Declared(
-    lambda: {name: filters.method_options(name) for name in filters.methods()}
+    lambda: {
+        **{name: filters.method_options(name) for name in filters.methods()},
+        **{name: baselines.method_options(name) for name in baselines.names()},
+    }
 )
 # track's defaults are the paper's N and N_burn: read them rather than repeat them.
 _TRACK_DEFAULTS = {
@@ -288,6 +359,17 @@ class Study:
         }
 
     @property
+    def several_targets(self) -> bool:
+        """Whether any setting of the study (under the quick preset too: all of them, not only
+        those it keeps) tracks ``K > 1`` targets; its task records then carry the
+        multi-target metrics at every ``K``."""
+        full = dataclasses.replace(self, quick=False)
+        return any(
+            _resolve_setting(full, i, s).scenario.get("n_targets", 1) > 1
+            for i, s in enumerate(self.settings)
+        )
+
+    @property
     def hash(self) -> str:
         """SHA-256 of :meth:`parameters` in canonical JSON; ``runs`` and ``description`` are
         left out because no task's result depends on them."""
@@ -326,8 +408,9 @@ def load_study(study: str | Path) -> Study:
     Parameters
     ----------
     study : str or Path
-        ``"measurements"``, ``"ratio"``, ``"covariance"``, ``"regimes"``, or the path of a TOML
-        file with the schema of this module.
+        A built-in study (:func:`builtin_studies`: ``"measurements"``, ``"ratio"``,
+        ``"covariance"``, ``"regimes"``, ``"targets"``, ``"separation"``, ``"lowrate"``), or
+        the path of a TOML file with the schema of this module.
 
     Raises
     ------
@@ -461,7 +544,7 @@ def _methods(raw: Any, fail) -> tuple[tuple[MethodSpec, ...], tuple[str, ...]]:
     """The method specs, and the labels of the ``optional`` ones this installation lacks."""
     if not isinstance(raw, list) or not raw:
         raise fail("methods", 'must be a non-empty list, e.g. ["standard", "subsampled"]')
-    known = filters.methods()
+    known = study_methods()
     out: list[MethodSpec] = []
     omitted: list[str] = []
     for i, entry in enumerate(raw):
@@ -569,13 +652,20 @@ def _parameters(raw: Mapping[str, Any], where: str, accepted: frozenset[str], fa
             _kind(loc, val, _SCENARIO_KINDS[key], fail)
         elif key in _SAMPLER_KINDS:
             _kind(loc, val, _SAMPLER_KINDS[key], fail)
+        elif key in _PRESET_KINDS:
+            _kind(loc, val, _PRESET_KINDS[key], fail)
+            if key == "preset" and val not in presets.PRESETS:
+                raise fail(loc, f"must be one of {', '.join(presets.PRESETS)}, got {val!r}")
         elif key in _OPTION_KINDS:
             if key not in accepted:
                 raise fail(loc, "no method of this study takes this option")
             _kind(loc, val, _OPTION_KINDS[key], fail)
             _checked(fail, loc, lambda k=key, x=val: _option(k, x))
         else:
-            allowed = sorted(_SCENARIO_KINDS) + sorted(_SAMPLER_KINDS) + sorted(accepted)
+            allowed = (
+                sorted(_SCENARIO_KINDS) + sorted(_PRESET_KINDS) + sorted(_SAMPLER_KINDS)
+                + sorted(accepted)
+            )
             raise fail(loc, f"unknown key (allowed: {', '.join(allowed)})")
         out[key] = val
     return out
@@ -589,7 +679,7 @@ def _resolve_setting(study: Study, index: int, setting: Setting) -> ResolvedSett
             {k: val for k, val in _thaw(study.quick_table).items() if k not in ("runs", "settings")}
         )
     scenario = {k: merged[k] for k in _SCENARIO_KINDS if k in merged}
-    config = ScenarioConfig.from_dict(scenario)
+    config = _scenario_config(scenario, {k: merged[k] for k in _PRESET_KINDS if k in merged})
     n_iter = v.positive_int("n_iter", merged.get("n_iter", _TRACK_DEFAULTS["n_iter"]))
     n_burn = merged.get("n_burn", _TRACK_DEFAULTS["n_burn"])
     if n_burn < 0 or n_burn >= n_iter:
@@ -605,9 +695,27 @@ def _resolve_setting(study: Study, index: int, setting: Setting) -> ResolvedSett
     return ResolvedSetting(index, setting.label, config.to_dict(), n_iter, int(n_burn), options)
 
 
+def _scenario_config(scenario: dict[str, Any], preset: dict[str, Any]) -> ScenarioConfig:
+    """The setting's scenario: :class:`ScenarioConfig` of its fields, or with ``preset`` the
+    preset of that name (:func:`smcmc.presets.preset`) given its own keywords and the fields."""
+    params = dict(preset)
+    name = params.pop("preset", None)
+    if name is None:
+        if params:
+            first = sorted(params)[0]
+            raise ValueError(
+                f"{first}: a keyword of the scenario presets; name the preset it belongs to "
+                f"(preset = one of {', '.join(presets.PRESETS)})"
+            )
+        return ScenarioConfig.from_dict(scenario)
+    return presets.preset(name, **params, **scenario)
+
+
 def _option(key: str, val: Any) -> Any:
     """Range checks of the method options, in the words of :func:`smcmc.track` (the checks of
     the options' declarations)."""
+    if key in baselines.all_options():
+        return baselines.all_options()[key].check(val)
     return filters.option(key).check(val)
 
 

@@ -11,6 +11,11 @@ Task records written before a metric existed (the calibration columns ``nees_mea
 A run whose summaries (:data:`FINITE_SUMMARIES`) are not all finite is a *failed* run: it is
 counted (column ``failed``) and left out of every mean, error and paired comparison, so that
 ``runs`` is always the number of runs behind the numbers of its row.
+
+Studies of several targets (records with a ``gospa`` column, :func:`smcmc.experiments.tasks.
+target_metrics`) add the GOSPA columns to :func:`summary_table`, the table of
+:func:`targets_rows` and the log-log slope of the cost against ``K`` (:func:`cost_slopes`);
+the tables of one-target studies are what they were.
 """
 
 from __future__ import annotations
@@ -47,10 +52,17 @@ def mean_se(values) -> tuple[float, float]:
 
 
 def rmse_per_step(df: pd.DataFrame, setting_index: int, method: str) -> np.ndarray:
-    """Position RMSE per time step over runs, the paper's way (``combine="paper"``)."""
+    """Position RMSE per time step over runs, the paper's way (``combine="paper"``).
+
+    ``K > 1`` targets: the square root of the mean over runs of each run's squared per-scan
+    RMSE after the optimal assignment (the record's ``rmse``), i.e. pooled over runs,
+    targets and coordinates."""
     rows = df[(df["setting_index"] == setting_index) & (df["method"] == method)]
     if rows.empty:
         return np.empty(0)
+    if "n_targets" in rows and (_column(rows, "n_targets") > 1).any():
+        per_run = np.stack([np.asarray(r, dtype=float) for r in rows["rmse"]])
+        return np.sqrt((per_run**2).mean(axis=0))
     est = np.stack([_xy(x, y) for x, y in zip(rows["est_x"], rows["est_y"], strict=True)])
     truth = np.stack([_xy(x, y) for x, y in zip(rows["truth_x"], rows["truth_y"], strict=True)])
     return position_rmse(est, truth, combine="paper")
@@ -83,6 +95,15 @@ def paired_difference_pct(
     d, base = v[ok] - r[ok], float(r[ok].mean())
     se = float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else float("nan")
     return float(100.0 * d.mean() / base), 100.0 * se / base
+
+
+def paired_ratio_of_means(values: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
+    r"""Ratio of the means of paired values, :math:`\bar v / \bar r = 1 + \bar d / \bar r`
+    over the pairs where both are finite, and its standard error
+    :math:`\mathrm{sd}(d) / (\sqrt{n}\,\bar r)`: :func:`paired_difference_pct` as a ratio
+    (the pairing the RMSE difference uses, robust to runs whose reference value is near 0)."""
+    pct, se = paired_difference_pct(values, reference)
+    return 1.0 + pct / 100.0, se / 100.0
 
 
 def _column(df: pd.DataFrame, name: str) -> pd.Series:
@@ -132,6 +153,8 @@ def summary_table(df: pd.DataFrame, methods: list[str], reference: str) -> pd.Da
         if m != reference
     }
     rmse_wide = _wide(df, "mean_rmse")
+    several = "gospa" in df
+    gospa_wide = _wide(df, "gospa") if several else None
     for s, label in labels.sort_index().items():
         for m in methods:
             sub = df[(df["setting_index"] == s) & (df["method"] == m)]
@@ -176,8 +199,131 @@ def summary_table(df: pd.DataFrame, methods: list[str], reference: str) -> pd.Da
                 t = ratios[("seconds", m)]
                 t = t.loc[t["setting_index"] == s, "ratio"].astype(float)
                 row["time_ratio_median"] = float(t.median()) if len(t) else float("nan")
+            if several:
+                row.update(_target_columns(sub, s, m, reference, gospa_wide))
             rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _target_columns(
+    sub: pd.DataFrame, s: int, m: str, reference: str, gospa_wide: pd.DataFrame
+) -> dict[str, float]:
+    """The columns :func:`summary_table` adds for records of several targets."""
+    k = _column(sub, "n_targets").dropna()
+    out: dict[str, float] = {"n_targets": float(k.median()) if len(k) else float("nan")}
+    out["gospa"], out["gospa_se"] = mean_se(_column(sub, "gospa"))
+    for part in ("localisation", "missed", "false"):
+        out[f"gospa_{part}"] = mean_se(_column(sub, f"gospa_{part}"))[0]
+    out["label_swaps"], out["label_swaps_se"] = mean_se(_column(sub, "label_swaps"))
+    per_scan = _column(sub, "seconds") / _column(sub, "n_steps")
+    per_scan = per_scan[np.isfinite(per_scan)]
+    out["seconds_per_scan"] = float(per_scan.median()) if len(per_scan) else float("nan")
+    out["gospa_ratio"], out["gospa_ratio_se"] = float("nan"), float("nan")
+    if (
+        m != reference
+        and m in gospa_wide
+        and reference in gospa_wide
+        and s in gospa_wide.index.get_level_values(0)
+    ):
+        pairs = gospa_wide.loc[s]
+        out["gospa_ratio"], out["gospa_ratio_se"] = paired_ratio_of_means(
+            pairs[m].to_numpy(), pairs[reference].to_numpy()
+        )
+    return out
+
+
+#: Header of :func:`targets_rows`; ``{ref}`` is the reference method's label.
+TARGETS_HEAD = (
+    "setting", "method", "runs", "K", "GOSPA", "GOSPA/{ref}", "loc", "missed", "false", "swaps",
+    "RMSE", "D", "time/{ref}", "s/scan",
+)
+
+#: What the columns of :func:`targets_rows` are, for the notes under the table.
+TARGETS_NOTE = (
+    "GOSPA: mean over runs of each run's mean over scans of the GOSPA distance (p = 2, "
+    "alpha = 2, cut-off c = 5 measurement sds) ± se; GOSPA/{ref}: ratio of the paired means "
+    "to {ref}'s on the same scenarios ± paired se; loc, missed, false: the parts of GOSPA^2 "
+    "(mean over runs and scans); swaps: label swaps per run; RMSE: per-scan RMSE after the "
+    "optimal assignment, mean over scans and runs ± se; time: median paired wall-time ratio to "
+    "{ref}; s/scan: median seconds per scan"
+)
+
+
+def targets_rows(table: pd.DataFrame, reference: str) -> tuple[list[str], list[list[str]]]:
+    """The per (setting, method) table of a study of several targets, as strings.
+
+    Parameters
+    ----------
+    table : DataFrame
+        :func:`summary_table` of records with the multi-target columns.
+    reference : str
+        Label of the method the paired columns compare against.
+
+    Returns
+    -------
+    head, rows : list of str, list of list of str
+        :data:`TARGETS_HEAD` and one row per (setting, method); ``—`` marks what the records
+        do not hold. :data:`TARGETS_NOTE` says what the columns are.
+    """
+    head = [h.format(ref=reference) for h in TARGETS_HEAD]
+    rows: list[list[str]] = []
+    if table.empty or "gospa" not in table:
+        return head, rows
+    for _, r in table.iterrows():
+        is_ref = r["method"] == reference
+        k = r.get("n_targets", float("nan"))
+        rows.append([
+            str(r["setting"]),
+            str(r["method"]),
+            runs_cell(int(r["runs"]), _failed(r)),
+            "—" if not math.isfinite(k) else f"{int(k)}",
+            format_pm(r["gospa"], r["gospa_se"]),
+            "(reference)" if is_ref else format_pm(r["gospa_ratio"], r["gospa_ratio_se"]),
+            _g(r["gospa_localisation"]),
+            _g(r["gospa_missed"]),
+            _g(r["gospa_false"]),
+            _g(r["label_swaps"], 2),
+            format_pm(r["rmse"], r["rmse_se"]),
+            _g(r["d"]),
+            "—" if is_ref else _g(r["time_ratio_median"]),
+            _g(r["seconds_per_scan"]),
+        ])
+    return head, rows
+
+
+def cost_slopes(table: pd.DataFrame) -> dict[str, float]:
+    """Per method, the least-squares slope of log(seconds per scan) on log(K) over the
+    settings (their median seconds per scan, ``seconds_per_scan`` of :func:`summary_table`);
+    only where the settings hold at least two values of ``K`` (else empty)."""
+    if table.empty or "n_targets" not in table or "seconds_per_scan" not in table:
+        return {}
+    out: dict[str, float] = {}
+    for m, g in table.groupby("method", sort=False):
+        k = g["n_targets"].to_numpy(dtype=float)
+        t = g["seconds_per_scan"].to_numpy(dtype=float)
+        ok = np.isfinite(k) & np.isfinite(t) & (k > 0) & (t > 0)
+        if np.unique(k[ok]).size >= 2:
+            out[str(m)] = float(np.polyfit(np.log(k[ok]), np.log(t[ok]), 1)[0])
+    return out
+
+
+def slope_lines(table: pd.DataFrame) -> list[str]:
+    """The lines that report :func:`cost_slopes` (none without two values of ``K``)."""
+    slopes = cost_slopes(table)
+    if not slopes:
+        return []
+    ks = sorted({int(k) for k in table["n_targets"].dropna()})
+    width = max(len(m) for m in slopes)
+    lines = [
+        "log-log slope of seconds per scan against K (K = "
+        + ", ".join(map(str, ks)) + "; median seconds per scan of each cell):"
+    ]
+    lines += [f"  {m:<{width}}  {val:6.3f}" for m, val in slopes.items()]
+    return lines
+
+
+def _g(x: float, digits: int = 3) -> str:
+    return "—" if x is None or not math.isfinite(float(x)) else f"{float(x):.{digits}g}"
 
 
 #: Header of :func:`sweep_rows`; ``{ref}`` is the reference method's label.

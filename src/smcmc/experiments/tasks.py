@@ -25,11 +25,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
+from smcmc import multitarget_metrics as mtm
 from smcmc import seeds
+from smcmc.experiments import baselines
 from smcmc.filters import warm_up
 from smcmc.metrics import lost_track, nees, position_coverage
-from smcmc.result import to_jsonable
+from smcmc.result import GOSPA_CUTOFF_SDS, TrackResult, to_jsonable
 from smcmc.scenario import ScenarioConfig, simulate
 from smcmc.tracking import track
 
@@ -73,6 +76,9 @@ class Task:
     n_iter: int
     n_burn: int
     options: dict[str, Any]
+    #: The study has settings of ``K > 1`` targets (:attr:`Study.several_targets`): the record
+    #: carries the multi-target metrics, at ``K = 1`` too.
+    several_targets: bool = False
 
     @property
     def key(self) -> tuple[int, int, str]:
@@ -82,7 +88,9 @@ class Task:
     def cost(self) -> float:
         """Relative cost (MH iterations x scans x mean points), to start big tasks first."""
         sc = self.scenario
-        return self.n_iter * sc["n_steps"] * (sc["lambda_target"] + sc["lambda_clutter"] + 1.0)
+        # lambda_target is one rate per target with K > 1.
+        rate = float(np.sum(sc["lambda_target"])) + sc["lambda_clutter"] + 1.0
+        return self.n_iter * sc["n_steps"] * rate
 
 
 def run_task(task: Task) -> dict[str, Any]:
@@ -102,23 +110,48 @@ def run_task(task: Task) -> dict[str, Any]:
         50 % and 90 % Gaussian credible ellipse), and ``lost``
         (:func:`~smcmc.metrics.lost_track` with its defaults). Records written before these
         existed lack them; :mod:`~smcmc.experiments.summary` reads them as missing.
+
+        ``K > 1`` targets: the per-scan arrays ``est_*``, ``truth_*`` and ``nees`` hold one
+        entry per (scan, target), scan-major (``T K`` entries, target ``t`` of scan ``k`` at
+        ``k K + t``), each estimate matched to its true target by the scan's optimal
+        assignment (:func:`_matched`); ``rmse`` is per scan after that assignment, so
+        ``mean_rmse`` is the assigned RMSE; the calibration columns are over (scan, target)
+        pairs of matched targets, and ``lost`` says whether any target was lost. A record of
+        a study with several targets (:attr:`Task.several_targets`), at any ``K``, adds
+        :func:`target_metrics`.
     """
     config = ScenarioConfig.from_dict(task.scenario)
     scenario = simulate(config, seed=scenario_seed(task.seed, task.setting_index, task.run))
-    warm_up(task.method, task.options)
-    result = track(
-        scenario,
-        method=task.method,
-        seed=sampler_seed(task.seed, task.setting_index, task.run, task.method_label),
-        n_iter=task.n_iter,
-        n_burn=task.n_burn,
-        **task.options,
-    )
+    sampler = sampler_seed(task.seed, task.setting_index, task.run, task.method_label)
+    if task.method in baselines.names():
+        result = baselines.run(task.method, scenario, sampler, task.options)
+    else:
+        warm_up(task.method, task.options)
+        if config.n_targets > 1:
+            warm_up_several(task.method, task.options)
+        result = track(
+            scenario,
+            method=task.method,
+            seed=sampler,
+            n_iter=task.n_iter,
+            n_burn=task.n_burn,
+            **task.options,
+        )
     grad = result.diagnostics.get("gradient_evaluations")
-    per_scan_nees = nees(result.estimates, result.covariances, scenario.truth)
-    covered = position_coverage(
-        result.estimates, result.covariances, scenario.truth, levels=COVERAGE_LEVELS
-    )
+    if result.estimates.ndim == 2:
+        est, covs, truth = result.estimates, result.covariances, scenario.truth
+        per_scan_nees = nees(est, covs, truth)
+        covered = position_coverage(est, covs, truth, levels=COVERAGE_LEVELS)
+        lost = bool(lost_track(est, truth, config.meas_cov))
+    else:
+        est, covs, truth = _matched(result.estimates, result.covariances, scenario.truth)
+        per_scan_nees = nees(est, covs, truth)
+        covered = position_coverage(est, covs, truth, levels=COVERAGE_LEVELS)
+        sigmas = np.reshape(config.meas_cov, (-1, 2, 2))
+        sigmas = np.broadcast_to(sigmas, (truth.shape[1], 2, 2))
+        lost = any(
+            bool(lost_track(est[:, t], truth[:, t], sigmas[t])) for t in range(truth.shape[1])
+        )
     finite = per_scan_nees[np.isfinite(per_scan_nees)]
     record: dict[str, Any] = {
         "study_hash": task.study_hash,
@@ -134,20 +167,93 @@ def run_task(task: Task) -> dict[str, Any]:
         "likelihood_evaluations": int(result.likelihood_evaluations),
         "gradient_evaluations": None if grad is None else int(grad),
         "seconds": float(result.seconds),
-        "est_x": np.asarray(result.estimates[:, 0], dtype=float),
-        "est_y": np.asarray(result.estimates[:, 1], dtype=float),
-        "truth_x": np.asarray(scenario.truth[:, 0], dtype=float),
-        "truth_y": np.asarray(scenario.truth[:, 1], dtype=float),
+        "est_x": np.asarray(est[..., 0], dtype=float).ravel(),
+        "est_y": np.asarray(est[..., 1], dtype=float).ravel(),
+        "truth_x": np.asarray(truth[..., 0], dtype=float).ravel(),
+        "truth_y": np.asarray(truth[..., 1], dtype=float).ravel(),
         "rmse": np.asarray(result.rmse, dtype=float),
         "n_points": np.asarray(result.n_points, dtype=np.int64),
-        "nees": np.asarray(per_scan_nees, dtype=float),
+        "nees": np.asarray(per_scan_nees, dtype=float).ravel(),
         "nees_mean": float(finite.mean()) if finite.size else float("nan"),
         "coverage50": float(covered[0].mean()),
         "coverage90": float(covered[1].mean()),
-        "lost": bool(lost_track(result.estimates, scenario.truth, config.meas_cov)),
+        "lost": lost,
         "options": json.dumps(to_jsonable(result.options), sort_keys=True),
     }
     for move, rate in sorted(result.acceptance.items()):
         record[f"acceptance_{move}"] = float(rate)
+    if task.several_targets or result.estimates.ndim == 3:
+        record.update(target_metrics(result, config))
     return record
 
+
+#: Per-scan (or per-target) array columns of :func:`target_metrics`.
+TARGET_ARRAYS = ("gospa_scan", "assigned_rmse")
+
+
+def target_metrics(result: TrackResult, config: ScenarioConfig) -> dict[str, Any]:
+    """The multi-target columns of a task record.
+
+    ``n_targets`` (``K``); ``gospa``, the mean over scans of the GOSPA distance (``p = 2``,
+    ``alpha = 2``) at the cut-off ``gospa_c`` = :data:`~smcmc.result.GOSPA_CUTOFF_SDS`
+    measurement sds (the largest over the targets: :attr:`TrackResult.gospa_cutoff`'s), and
+    the means over scans of its parts ``gospa_localisation``, ``gospa_missed`` and
+    ``gospa_false`` (squared distances: their sum is the scan's distance squared); the
+    per-scan distance ``gospa_scan`` (``T``); ``label_swaps``
+    (:attr:`TrackResult.label_swaps`); ``assigned_rmse`` (``K``): each true target's position
+    RMSE over the scans after the optimal assignment. At ``K = 1`` GOSPA is the position error
+    cut at ``c`` and there are no swaps.
+    """
+    sd = float(np.sqrt(np.linalg.eigvalsh(np.reshape(config.meas_cov, (-1, 2, 2)))[:, -1].max()))
+    c = GOSPA_CUTOFF_SDS * sd
+    series = result.gospa(c)
+    return {
+        "n_targets": int(result.n_targets),
+        "gospa": float(np.mean(series["distance"])),
+        "gospa_localisation": float(np.mean(series["localisation"])),
+        "gospa_missed": float(np.mean(series["missed"])),
+        "gospa_false": float(np.mean(series["false"])),
+        "gospa_c": c,
+        "gospa_scan": np.asarray(series["distance"], dtype=float),
+        "label_swaps": int(result.label_swaps),
+        "assigned_rmse": np.atleast_1d(
+            np.asarray(mtm.assigned_rmse(result.truth, result.estimates), dtype=float)
+        ),
+    }
+
+
+def _matched(
+    estimates: np.ndarray, covariances: np.ndarray, truth: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Estimates and covariances ``(T, K, ...)`` reordered so that entry ``[k, t]`` is the
+    estimate matched to true target ``t`` at scan ``k`` (the assignment minimising the summed
+    squared position error, as :func:`smcmc.metrics.assigned_position_rmse` pairs them), and
+    the truth ``(T, K, 4)``."""
+    truth = np.asarray(truth, dtype=float).reshape(estimates.shape)
+    est = np.empty_like(estimates)
+    cov = np.empty_like(covariances)
+    for k in range(estimates.shape[0]):
+        cost = ((truth[k, :, None, :2] - estimates[k, None, :, :2]) ** 2).sum(axis=-1)
+        rows, cols = linear_sum_assignment(cost)
+        est[k, rows], cov[k, rows] = estimates[k, cols], covariances[k, cols]
+    return est, cov, truth
+
+
+_WARM_SEVERAL: set[str] = set()
+
+
+def warm_up_several(method: str, options: dict[str, Any]) -> None:
+    """Load the multi-target kernels of ``method`` with ``options`` on a tiny two-target
+    problem, once per process, so that the first timed run of ``K > 1`` targets does not pay
+    for them (:func:`smcmc.filters.warm_up` warms the one-target kernels)."""
+    key = method + json.dumps(options, sort_keys=True, default=repr)
+    if key in _WARM_SEVERAL:
+        return
+    from smcmc.presets import preset
+
+    tiny = simulate(
+        preset("parallel", n_steps=2, lambda_target=20.0, lambda_clutter=80.0, separation=5.0),
+        seed=0,
+    )
+    track(tiny, method=method, seed=0, n_iter=10, n_burn=2, **options)
+    _WARM_SEVERAL.add(key)
