@@ -171,7 +171,10 @@ def test_new_studies_parse_with_their_cells():
     assert [m.method for m in separation.methods] == ["standard", "delayed", "cluster-track"]
     assert [m.label for m in separation.methods] == ["standard", "fast", "cluster-track"]
     cells = {s.label: s for s in separation.resolve()}
-    assert list(cells) == ["s=1", "s=2", "s=3", "s=5", "s=10", "s=3,clutter=8000"]
+    assert list(cells) == [
+        "s=1", "s=2", "s=3", "s=5", "s=10", "s=3,clutter=8000", "s=10,clutter=8000",
+        "s=10,clutter=20000",
+    ]
     for label in ("s=1", "s=3", "s=10"):
         sep = float(label[2:])
         states = np.asarray(cells[label].scenario["initial_states"])
