@@ -57,6 +57,11 @@ def run_multi(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick
         "acceptance": acceptance_by_kind(c["accepted"], moves, n_iter),
     }
     if delayed:
+        # The paper's D: the exact ratios' terms per move over M_k, scans without points out.
+        m = problem.n_points
+        busy = m > 0
+        per_move = c["corrected"][busy] / (n_iter * len(moves) * m[busy])
+        out["subsample_fraction"] = float(per_move.mean()) if busy.any() else float("nan")
         screened = c["screened"].sum()
         out["diagnostics"] = {
             "screen_pass_fraction": float(screened / (n_iter * problem.n_steps * len(moves))),

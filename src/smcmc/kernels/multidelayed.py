@@ -63,12 +63,16 @@ class MultiDelayedScan(NamedTuple):
         Moves that passed stage 1, so that stage 2 computed their exact ratio.
     evaluations : int
         Terms ``log S'_i`` computed (the mode search's included).
+    corrected : int
+        Of those, the terms of stage 2's exact ratios: the paper's ``S`` summed over the moves
+        (0 for a move the screen rejects), for ``D``.
     """
 
     kept: np.ndarray
     accepted: np.ndarray
     screened: np.ndarray
     evaluations: int
+    corrected: int
 
 
 @njit(inline="always")
@@ -267,6 +271,7 @@ def multi_delayed_scan(
     d = np.zeros(2 * k)
     dn = np.zeros(2 * k)
     gen = 0
+    corrected = 0
     for it in range(n_iter):
         for mv in range(n_moves):
             kind, t = moves[mv, 0], moves[mv, 1]
@@ -285,6 +290,7 @@ def multi_delayed_scan(
             gen += 1
             ratio, n, visited = move_ratio(rec, grid, cache, kind, t, walk, h, gen)
             evaluations += visited
+            corrected += visited
             if ratio - approx > log_u2:
                 commit_move(grid, cache, kind, t, n)
                 accept_move(kind, t, walk)
@@ -293,4 +299,4 @@ def multi_delayed_scan(
                 accepted[mv] += 1
         if it >= n_burn:
             keep(kept, it - n_burn, walk.x)
-    return MultiDelayedScan(kept, accepted, screened, evaluations)
+    return MultiDelayedScan(kept, accepted, screened, evaluations, corrected)
