@@ -105,6 +105,21 @@ def test_label_swaps_count_the_scans_where_the_labels_change():
     assert label_swaps(truth[:, 0], est[:, 0]) == 0  # one target, (T, 4)
 
 
+def test_targets_at_one_point_are_a_tie_not_a_swap():
+    # Two true targets meet (1e-8 apart) at scan 2, where the other labelling is cheaper by
+    # 2e-16, a rounding-level tie; the estimates keep their labels before and after, so no swap
+    # is counted there, nor one back at scan 3.
+    t = np.arange(5.0) - 2.0
+    truth = np.zeros((5, 2, 4))
+    truth[:, 0, 0], truth[:, 1, 1] = t, t
+    truth[2, 1, 0] = 1e-8
+    est = truth + 0.05
+    est[2, 0, :2], est[2, 1, :2] = truth[2, 1, :2] + 0.05, truth[2, 0, :2] + 0.05
+    assert label_swaps(truth, est) == 0
+    est[3:] = est[3:, ::-1]  # a real swap after the meeting
+    assert label_swaps(truth, est) == 1
+
+
 def test_gospa_series_per_scan():
     truth, est = _two_crossing(None)
     s = gospa_series(truth, est[:, :1], c=1.0)

@@ -179,12 +179,19 @@ def gospa_series(truth, estimates, c: float, p: float = 2.0) -> dict[str, np.nda
 
 def _assignments(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Per scan, the estimate index assigned to each truth target (optimal in summed squared
-    position error); ``(T, K)``."""
+    position error); ``(T, K)``. Where the previous scan's assignment is optimal too (a tie:
+    two true targets at the same point make every assignment cost the same), it is kept, so
+    that a tie is not counted as a swap and back."""
     out = np.empty(x.shape[:2], dtype=np.int64)
     for k in range(x.shape[0]):
         cost = ((x[k][:, None, :] - y[k][None, :, :]) ** 2).sum(axis=-1)
         rows, cols = linear_sum_assignment(cost)
         out[k, rows] = cols
+        if k > 0:
+            prev = out[k - 1]
+            best = cost[rows, cols].sum()
+            if cost[np.arange(len(prev)), prev].sum() <= best * (1.0 + 1e-12):
+                out[k] = prev
     return out
 
 
