@@ -9,8 +9,9 @@ The kernels work with ``M_k psi`` (no division, and defined for ``M_k = 0``).
 States are arrays of target blocks, ready for several targets: particles ``(N, K, 4)``, a
 state ``(K, 4)``, each block ``[x, y, v_x, v_y]`` seen at ``H x_t`` (:func:`position`). The
 moves of one iteration are data, the rows ``(kind, block)`` of :attr:`Chain.moves`: a joint draw
-of all blocks, or a refinement of one block (Septier et al. 2009 add per-target joint draws,
-which would be one more kind). For ``K = 1`` the default list is Algorithm 1's (joint, refine).
+of all blocks, or a refinement of one block; the multi-target kernels add the per-target joint
+draws of Septier et al. 2009 (:mod:`smcmc.kernels.multitarget`). For ``K = 1`` the default list
+is Algorithm 1's (joint, refine).
 """
 
 from __future__ import annotations

@@ -120,32 +120,19 @@ def start_cache(rec: Targets, zx: np.ndarray, zy: np.ndarray, grid, x: np.ndarra
         cache.zx[p] = zx[order[p]]
         cache.zy[p] = zy[order[p]]
         cache.c[p] = rec.c[order[p]]
-    total = _fresh_range(rec, cache, x, h, 0, m, cache.u, cache.s, cache.log_s)
-    return cache, total
-
-
-@njit(inline="always")
-def _fresh_range(rec: Targets, cache: Cache, x: np.ndarray, h: np.ndarray, lo: int, hi: int,
-                 u_out: np.ndarray, s_out: np.ndarray, log_out: np.ndarray) -> float:
-    """``S_i``, its shares and ``log S_i`` of state ``x`` summed afresh at positions
-    ``lo:hi``; returns ``sum (log S_i)`` there less the current ``log S_i``s when ``log_out``
-    is the scratch, or their plain sum when it is the cache's own."""
-    zx, zy = cache.zx, cache.zy
-    for p in range(lo, hi):
-        s_out[p] = cache.c[p]
-    for t in range(x.shape[0]):
+    for p in range(m):
+        cache.s[p] = cache.c[p]
+    for t in range(k):
         p0, p1 = block_position(h, x, t)
-        for p in range(lo, hi):
-            w = share(rec, t, zx[p] - p0, zy[p] - p1)
-            u_out[t, p] = w
-            s_out[p] += w
+        for p in range(m):
+            w = share(rec, t, cache.zx[p] - p0, cache.zy[p] - p1)
+            cache.u[t, p] = w
+            cache.s[p] += w
     total = 0.0
-    own = log_out is cache.log_s
-    for p in range(lo, hi):
-        lg = np.log(s_out[p])
-        log_out[p] = lg
-        total += lg if own else lg - cache.log_s[p]
-    return total
+    for p in range(m):
+        cache.log_s[p] = np.log(cache.s[p])
+        total += cache.log_s[p]
+    return cache, total
 
 
 @njit(inline="always")
