@@ -104,7 +104,7 @@ def test_index_on_equals_index_off_in_every_decision(mix):
     np.testing.assert_array_equal(runs[0].kept, runs[1].kept)
     assert runs[0].evaluations < runs[1].evaluations
     delayed = [
-        multi_delayed_scan(prev, zx, zy, MOTION, chain, lik.scan_record(zx, zy, index=ix),
+        multi_delayed_scan(prev, zx, zy, MOTION, chain, lik.scan_record(zx, zy, index=ix), 0.5,
                            np.random.default_rng(9))
         for ix in (True, False)
     ]
@@ -161,7 +161,12 @@ def _batch_se(samples, n_batches=20):
     return b.mean(axis=1).std(axis=0, ddof=1) / np.sqrt(n_batches)
 
 
-@pytest.mark.parametrize("kernel", [multi_standard_scan, multi_delayed_scan])
+def _unguarded_delayed(prev, zx, zy, motion, chain, rec, rng):
+    # The screen on for every move (guard 0), so that the delayed acceptance itself is checked.
+    return multi_delayed_scan(prev, zx, zy, motion, chain, rec, 0.0, rng)
+
+
+@pytest.mark.parametrize("kernel", [multi_standard_scan, _unguarded_delayed])
 def test_overlapping_targets_agree_with_importance_sampling(kernel):
     rng = np.random.default_rng(21)
     means = np.array([[-1.0, -1.0, 1.0, 1.0], [0.6, -1.0, 1.0, 1.0]])  # predicted 1.6 apart
@@ -246,11 +251,36 @@ def test_surrogate_gradient_and_hessian_blocks_match_the_reference():
         grid = scan_grid(rec, zx, zy)
         cache, total = start_cache(rec, zx, zy, grid, state, MOTION.h)
         np.testing.assert_allclose(total, ref.terms.sum(), rtol=1e-12)
-        g, hess = np.zeros((3, 2)), np.zeros((6, 6))
+        g, hess, mass = np.zeros((3, 2)), np.zeros((6, 6)), np.zeros(3)
         cells = np.empty(18, dtype=np.int64)
         p = np.ascontiguousarray(state[:, :2])
         for t in range(3):
-            _expansion_block(rec, grid, cache, p, t, cells, g, hess, True)
+            _expansion_block(rec, grid, cache, p, t, cells, g, hess, True, mass)
         np.testing.assert_allclose(g, ref.gradients.sum(axis=0), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(mass, ref.weights.sum(axis=0), rtol=1e-9)
         np.testing.assert_allclose(hess, ref.hessians.sum(axis=0), rtol=1e-9, atol=1e-9)
         assert np.abs(hess[0:2, 2:4]).max() > 1.0  # the overlapping pair's cross block
+
+
+def test_guard_switches_the_screen_off_where_a_target_has_few_points():
+    # Target 0 returns 60 points a scan, target 1 only 4: the mode of target 1 explains fewer
+    # than GUARD_MIN_TARGET points, so its moves are exact MH (reason 1); target 0 keeps its
+    # screen. guard = 0 never switches it off.
+    rng = np.random.default_rng(12)
+    pos = np.array([[0.0, 0.0], [8.0, 3.0]])
+    lik = MultiTargetLikelihood([60.0, 4.0], lambda_clutter=200.0, clutter_area=900.0)
+    pts = [pos[0] + rng.standard_normal((60, 2)), pos[1] + rng.standard_normal((4, 2)),
+           rng.uniform(-15, 15, (200, 2))]
+    z = np.concatenate(pts)
+    zx, zy = np.ascontiguousarray(z[:, 0]), np.ascontiguousarray(z[:, 1])
+    prev = _prev(rng, np.column_stack([pos, np.zeros((2, 2))]), 500)
+    rec = lik.scan_record(zx, zy)
+    on = multi_delayed_scan(prev, zx, zy, MOTION, _chain(400, 100, 2), rec, 0.5,
+                            np.random.default_rng(1))
+    np.testing.assert_array_equal(on.guarded, [0, 1])
+    off = multi_delayed_scan(prev, zx, zy, MOTION, _chain(400, 100, 2), rec, 0.0,
+                             np.random.default_rng(1))
+    np.testing.assert_array_equal(off.guarded, [0, 0])
+    # Guarded, target 1's moves are decided without the screen: each proposal pays the exact
+    # ratio, so more of them reach it than when the screen decides.
+    assert on.screened[3] < off.screened[3] or on.corrected > off.corrected

@@ -5,6 +5,8 @@ sampler uses the index."""
 
 from __future__ import annotations
 
+import numpy as np
+
 from smcmc.filters.common import _chain, chain_settings
 from smcmc.kernels.multidelayed import multi_delayed_scan
 from smcmc.kernels.multitarget import (
@@ -41,12 +43,13 @@ def run_multi(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick
     moves = target_moves(problem.n_targets, opts["moves"])
     chain = chain_settings(n_iter, n_burn, opts, moves)
     meas = problem.model.measurement
-    kernel = multi_delayed_scan if delayed else multi_standard_scan
 
     def scan(k, prev, motion, rng):
         zx, zy = problem.zx[k], problem.zy[k]
-        return kernel(prev, zx, zy, motion, chain, targets_record(meas, zx, zy, opts["index"]),
-                      rng)
+        rec = targets_record(meas, zx, zy, opts["index"])
+        if delayed:
+            return multi_delayed_scan(prev, zx, zy, motion, chain, rec, opts["guard"], rng)
+        return multi_standard_scan(prev, zx, zy, motion, chain, rec, rng)
 
     particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)
     out = {
@@ -63,9 +66,15 @@ def run_multi(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick
         per_move = c["corrected"][busy] / (n_iter * len(moves) * m[busy])
         out["subsample_fraction"] = float(per_move.mean()) if busy.any() else float("nan")
         screened = c["screened"].sum()
+        guarded = c["guarded"]  # (T, K): 0, or why the target's screen was off
         out["diagnostics"] = {
             "screen_pass_fraction": float(screened / (n_iter * problem.n_steps * len(moves))),
             "stage2_acceptance": float(c["accepted"].sum() / max(screened, 1)),
+            "guard": {
+                "few_target_points": int(np.count_nonzero(guarded == 1)),
+                "second_stage_acceptance": int(np.count_nonzero(guarded == 2)),
+                "target_scans": int(guarded.size),
+            },
         }
     return out
 

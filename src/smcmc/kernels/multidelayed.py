@@ -22,6 +22,16 @@ likelihood and the Gaussian predictive ``N(H A mean_t, H (A C_t A^T + Q) H^T)`` 
 particles (``C_t`` their covariance): Newton steps, target by target, each step kept only if it
 raises that log posterior (halved otherwise). The chain starts there
 (:func:`smcmc.kernels.moves.start_at`).
+
+**The guard** (as the one-target screen's, :mod:`smcmc.kernels.screened`, target by target).
+Where the quadratic surrogate is lighter-tailed than the posterior (few target points, a
+broad or skewed posterior), the screen rejects the moves into the tails and a chain that gets
+there stays. A target's moves are decided by exact MH from the start of the scan when its mode
+explains fewer than :data:`~smcmc.kernels.screened.GUARD_MIN_TARGET` expected points
+(``sum_i w_it``), or from the middle of burn-in on when its second stage accepted fewer than
+``guard`` of the moves that passed the screen in the first half of burn-in (``guard = 0``:
+never). An all-target draw is screened only while no target is guarded. The decisions use
+burn-in only, so the kept samples come from one fixed kernel per target.
 """
 
 from __future__ import annotations
@@ -45,6 +55,7 @@ from smcmc.kernels.multitarget import (
     scan_grid,
     start_cache,
 )
+from smcmc.kernels.screened import GUARD_MIN_TARGET
 from smcmc.kernels.targets import Targets
 
 #: Newton sweeps over the targets, Newton steps per target per sweep, and step halvings.
@@ -66,6 +77,9 @@ class MultiDelayedScan(NamedTuple):
     corrected : int
         Of those, the terms of stage 2's exact ratios: the paper's ``S`` summed over the moves
         (0 for a move the screen rejects), for ``D``.
+    guarded : (K,) int64
+        Why target ``t``'s screen was switched off: 0 not, 1 few target points at its mode, 2
+        the second stage's acceptance in the first half of burn-in (module docstring).
     """
 
     kept: np.ndarray
@@ -73,14 +87,16 @@ class MultiDelayedScan(NamedTuple):
     screened: np.ndarray
     evaluations: int
     corrected: int
+    guarded: np.ndarray
 
 
 @njit(inline="always")
 def _expansion_block(rec: Targets, grid, cache: Cache, pos: np.ndarray, t: int,
-                     cells: np.ndarray, g: np.ndarray, hess: np.ndarray, cross: bool) -> int:
-    """Add target ``t``'s gradient to ``g[t]`` and its Hessian row blocks to ``hess`` (2K, 2K)
-    (only ``H_tt`` unless ``cross``) at the cache's state, whose positions are ``pos`` (K, 2).
-    Returns the points visited."""
+                     cells: np.ndarray, g: np.ndarray, hess: np.ndarray, cross: bool,
+                     mass: np.ndarray) -> int:
+    """Add target ``t``'s gradient to ``g[t]``, its Hessian row blocks to ``hess`` (2K, 2K)
+    (only ``H_tt`` unless ``cross``) and its expected points ``sum_i w_it`` to ``mass[t]`` at
+    the cache's state, whose positions are ``pos`` (K, 2). Returns the points visited."""
     k = pos.shape[0]
     n = union_cells(grid, pos[t, 0], pos[t, 1], pos[t, 0], pos[t, 1], rec.radius[t], cells)
     p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
@@ -94,6 +110,7 @@ def _expansion_block(rec: Targets, grid, cache: Cache, pos: np.ndarray, t: int,
             if ut == 0.0:
                 continue
             w = ut / cache.s[p]
+            mass[t] += w
             dx, dy = cache.zx[p] - pos[t, 0], cache.zy[p] - pos[t, 1]
             gx, gy = p00 * dx + p01 * dy, p01 * dx + p11 * dy
             g[t, 0] += w * gx
@@ -155,6 +172,7 @@ def mode_search(rec: Targets, grid, cache: Cache, prev: np.ndarray, motion: Moti
     k = pos.shape[0]
     g = np.zeros((k, 2))
     hess = np.zeros((2 * k, 2 * k))
+    mass = np.zeros(k)
     cells = np.empty(18, dtype=np.int64)
     visited = 0
     for _ in range(SWEEPS):
@@ -164,7 +182,8 @@ def mode_search(rec: Targets, grid, cache: Cache, prev: np.ndarray, motion: Moti
                 g[t, 0] = g[t, 1] = 0.0
                 hess[2 * t, 2 * t] = hess[2 * t, 2 * t + 1] = 0.0
                 hess[2 * t + 1, 2 * t] = hess[2 * t + 1, 2 * t + 1] = 0.0
-                visited += _expansion_block(rec, grid, cache, pos, t, cells, g, hess, False)
+                visited += _expansion_block(rec, grid, cache, pos, t, cells, g, hess, False,
+                                            mass)
                 d0, d1 = pos[t, 0] - m0, pos[t, 1] - m1
                 gr0 = g[t, 0] - (v00 * d0 + v01 * d1)
                 gr1 = g[t, 1] - (v01 * d0 + v11 * d1)
@@ -229,7 +248,7 @@ def _surrogate_change(kind: int, t: int, g: np.ndarray, hess: np.ndarray, d: np.
 @njit(cache=True)
 def multi_delayed_scan(
     prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motion, chain: Chain,
-    rec: Targets, rng,
+    rec: Targets, guard: float, rng,
 ) -> MultiDelayedScan:
     """Run the ``N = n_iter`` iterations of one scan for ``K`` targets with exact delayed
     acceptance (module docstring).
@@ -238,6 +257,9 @@ def multi_delayed_scan(
     ----------
     prev, zx, zy, motion, chain, rec, rng :
         as :func:`smcmc.kernels.multitarget.multi_standard_scan`.
+    guard : float
+        The second stage's acceptance below which a target's screen is switched off (module
+        docstring); 0: never.
 
     Returns
     -------
@@ -265,17 +287,47 @@ def multi_delayed_scan(
     start_at(prev, motion, pos, rng, walk.xprev, walk.x)
     g = np.zeros((k, 2))
     hess = np.zeros((2 * k, 2 * k))
+    mass = np.zeros(k)
     cells = np.empty(18, dtype=np.int64)
     for t in range(k):
-        evaluations += _expansion_block(rec, grid, cache, pos, t, cells, g, hess, True)
+        evaluations += _expansion_block(rec, grid, cache, pos, t, cells, g, hess, True, mass)
+    guarded = np.zeros(k, dtype=np.int64)
+    if guard > 0.0:
+        for t in range(k):
+            if mass[t] < GUARD_MIN_TARGET:
+                guarded[t] = 1
+    passed_t = np.zeros(k, dtype=np.int64)
+    accepted_t = np.zeros(k, dtype=np.int64)
+    n_guarded = 0
+    for t in range(k):
+        n_guarded += guarded[t] > 0
+    half = n_burn // 2
     d = np.zeros(2 * k)
     dn = np.zeros(2 * k)
     gen = 0
     corrected = 0
     for it in range(n_iter):
+        if it == half and guard > 0.0 and half > 0:
+            for t in range(k):
+                if guarded[t] == 0 and passed_t[t] > 0 and accepted_t[t] < guard * passed_t[t]:
+                    guarded[t] = 2
+                    n_guarded += 1
         for mv in range(n_moves):
             kind, t = moves[mv, 0], moves[mv, 1]
             threshold = propose_move(kind, t, prev, motion, chol_prop, walk, rng)
+            exact = n_guarded > 0 if is_all_block(kind) else guarded[t] > 0
+            if exact:
+                # The guard: exact MH on the indexed points, as the standard sampler decides.
+                gen += 1
+                ratio, n, visited = move_ratio(rec, grid, cache, kind, t, walk, h, gen)
+                evaluations += visited
+                corrected += visited
+                if ratio > threshold:
+                    commit_move(grid, cache, kind, t, n)
+                    accept_move(kind, t, walk)
+                    _deviations(walk.x, h, pos, d)
+                    accepted[mv] += 1
+                continue
             for b in range(k):
                 if is_all_block(kind) or b == t:
                     q0, q1 = block_position(h, walk.xs, b)
@@ -299,4 +351,12 @@ def multi_delayed_scan(
                 accepted[mv] += 1
         if it >= n_burn:
             keep(kept, it - n_burn, walk.x)
-    return MultiDelayedScan(kept, accepted, screened, evaluations, corrected)
+    return MultiDelayedScan(kept, accepted, screened, evaluations, corrected, guarded)
+
+
+@njit(inline="always")
+def _deviations(x: np.ndarray, h: np.ndarray, pos: np.ndarray, d: np.ndarray) -> None:
+    """``d = H x_t - p^_t`` of every block, (2K,)."""
+    for b in range(x.shape[0]):
+        q0, q1 = block_position(h, x, b)
+        d[2 * b], d[2 * b + 1] = q0 - pos[b, 0], q1 - pos[b, 1]
