@@ -29,6 +29,7 @@ from smcmc.experiments.runner import tasks_of
 from smcmc.experiments.summary import cost_slopes, summary_table
 from smcmc.experiments.tasks import run_task
 from smcmc.presets import preset
+from test_experiments import TINY
 
 #: Hashes of the one-target studies (full and quick preset), computed before studies learnt
 #: several targets: their result folders must stay resumable.
@@ -51,30 +52,8 @@ ONE_TARGET_HASHES = {
     ),
 }
 
-#: The ``tiny`` study of tests/test_experiments.py, its hash (full, quick) and the columns of
-#: its first task's record, all taken before the change.
-TINY = """
-name = "tiny"
-description = "two settings, two runs, two methods"
-runs = 2
-methods = ["standard", "subsampled"]
-
-[base]
-n_steps = 3
-n_iter = 60
-n_burn = 15
-lambda_target = 20.0
-lambda_clutter = 80.0
-delta = 0.1
-
-[[settings]]
-label = "low"
-
-[[settings]]
-label = "high:4"
-lambda_target = 40.0
-lambda_clutter = 160.0
-"""
+#: The hash (full, quick) of the ``tiny`` study of tests/test_experiments.py and the columns
+#: of its first task's record, all taken before the change.
 TINY_HASHES = (
     "f4c0b8d0f2dfba9f930be878aa52db94095babc590eb2bc53f088a6bc96a5b38",
     "28ffded6a64315a9412231f7d09964384241f69befc42514d0e66a7b65399970",

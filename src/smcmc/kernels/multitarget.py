@@ -251,15 +251,22 @@ def commit_all(grid, cache: Cache, n: int) -> None:
 
 
 @njit(inline="always")
-def draw_block(prev: np.ndarray, motion: Motion, rng, t: int, xprev_s: np.ndarray,
-               xs: np.ndarray, work: np.ndarray) -> None:
-    """Block ``t`` of ``(x_k*, x_{k-1}*)``: a uniform stored particle's block ``t``, then the
+def _block_from(prev: np.ndarray, j: int, motion: Motion, rng, t: int, xprev_s: np.ndarray,
+                xs: np.ndarray, work: np.ndarray) -> None:
+    """Block ``t`` of ``(x_k*, x_{k-1}*)`` from stored particle ``j``'s block and the
     transition."""
-    j = rng.integers(0, prev.shape[0])
     for r in range(4):
         xprev_s[t, r] = prev[j, t, r]
     predict_block(motion.a, xprev_s, t, work)
     noise_into_block(work, motion.chol_q, rng, xs, t)
+
+
+@njit(inline="always")
+def draw_block(prev: np.ndarray, motion: Motion, rng, t: int, xprev_s: np.ndarray,
+               xs: np.ndarray, work: np.ndarray) -> None:
+    """Block ``t`` of ``(x_k*, x_{k-1}*)``: a uniform stored particle's block ``t``, then the
+    transition."""
+    _block_from(prev, rng.integers(0, prev.shape[0]), motion, rng, t, xprev_s, xs, work)
 
 
 @njit(inline="always")
@@ -270,10 +277,7 @@ def draw_all(prev, motion: Motion, rng, marginal: bool, xprev_out, x_out, work) 
     for t in range(prev.shape[1]):
         if marginal and t > 0:
             j = rng.integers(0, prev.shape[0])
-        for r in range(4):
-            xprev_out[t, r] = prev[j, t, r]
-        predict_block(motion.a, xprev_out, t, work)
-        noise_into_block(work, motion.chol_q, rng, x_out, t)
+        _block_from(prev, j, motion, rng, t, xprev_out, x_out, work)
 
 
 @njit(inline="always")
