@@ -284,3 +284,26 @@ def test_guard_switches_the_screen_off_where_a_target_has_few_points():
     # Guarded, target 1's moves are decided without the screen: each proposal pays the exact
     # ratio, so more of them reach it than when the screen decides.
     assert on.screened[3] < off.screened[3] or on.corrected > off.corrected
+
+
+def test_guard_switches_the_screen_off_where_the_second_stage_rejects():
+    # guard = 1: any second-stage rejection in the first half of burn-in switches a target's
+    # screen off (reason 2). With 20 points a target among 1500 clutter points the surrogate
+    # is rough enough that both targets' second stages reject some moves on this seed; at
+    # guard 0.5 (they accept about 93 %) both screens stay on.
+    rng = np.random.default_rng(12)
+    pos = np.array([[0.0, 0.0], [8.0, 3.0]])
+    lik = MultiTargetLikelihood([20.0, 20.0], lambda_clutter=1500.0, clutter_area=900.0)
+    pts = [pos[0] + rng.standard_normal((20, 2)), pos[1] + rng.standard_normal((20, 2)),
+           rng.uniform(-15, 15, (1500, 2))]
+    z = np.concatenate(pts)
+    zx, zy = np.ascontiguousarray(z[:, 0]), np.ascontiguousarray(z[:, 1])
+    prev = _prev(rng, np.column_stack([pos, np.zeros((2, 2))]), 500)
+    rec = lik.scan_record(zx, zy)
+    strict = multi_delayed_scan(prev, zx, zy, MOTION, _chain(400, 100, 2), rec, 1.0,
+                                np.random.default_rng(1))
+    np.testing.assert_array_equal(strict.guarded, [2, 2])
+    usual = multi_delayed_scan(prev, zx, zy, MOTION, _chain(400, 100, 2), rec, 0.5,
+                               np.random.default_rng(1))
+    np.testing.assert_array_equal(usual.guarded, [0, 0])
+    assert usual.screen_accepted < usual.screened.sum()

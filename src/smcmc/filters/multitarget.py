@@ -69,7 +69,7 @@ def run_multi(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick
         guarded = c["guarded"]  # (T, K): 0, or why the target's screen was off
         out["diagnostics"] = {
             "screen_pass_fraction": float(screened / (n_iter * problem.n_steps * len(moves))),
-            "stage2_acceptance": float(c["accepted"].sum() / max(screened, 1)),
+            "stage2_acceptance": float(c["screen_accepted"].sum() / max(screened, 1)),
             "guard": {
                 "few_target_points": int(np.count_nonzero(guarded == 1)),
                 "second_stage_acceptance": int(np.count_nonzero(guarded == 2)),

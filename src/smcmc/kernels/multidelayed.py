@@ -77,6 +77,8 @@ class MultiDelayedScan(NamedTuple):
     corrected : int
         Of those, the terms of stage 2's exact ratios: the paper's ``S`` summed over the moves
         (0 for a move the screen rejects), for ``D``.
+    screen_accepted : int
+        Of the moves that passed the screen, those stage 2 accepted.
     guarded : (K,) int64
         Why target ``t``'s screen was switched off: 0 not, 1 few target points at its mode, 2
         the second stage's acceptance in the first half of burn-in (module docstring).
@@ -87,6 +89,7 @@ class MultiDelayedScan(NamedTuple):
     screened: np.ndarray
     evaluations: int
     corrected: int
+    screen_accepted: int
     guarded: np.ndarray
 
 
@@ -306,6 +309,7 @@ def multi_delayed_scan(
     dn = np.zeros(2 * k)
     gen = 0
     corrected = 0
+    screen_accepted = 0
     for it in range(n_iter):
         if it == half and guard > 0.0 and half > 0:
             for t in range(k):
@@ -343,7 +347,12 @@ def multi_delayed_scan(
             ratio, n, visited = move_ratio(rec, grid, cache, kind, t, walk, h, gen)
             evaluations += visited
             corrected += visited
-            if ratio - approx > log_u2:
+            ok = ratio - approx > log_u2
+            if it < half and not is_all_block(kind):
+                passed_t[t] += 1
+                accepted_t[t] += ok
+            if ok:
+                screen_accepted += 1
                 commit_move(grid, cache, kind, t, n)
                 accept_move(kind, t, walk)
                 for b in range(2 * k):
@@ -351,7 +360,8 @@ def multi_delayed_scan(
                 accepted[mv] += 1
         if it >= n_burn:
             keep(kept, it - n_burn, walk.x)
-    return MultiDelayedScan(kept, accepted, screened, evaluations, corrected, guarded)
+    return MultiDelayedScan(kept, accepted, screened, evaluations, corrected, screen_accepted,
+                            guarded)
 
 
 @njit(inline="always")
