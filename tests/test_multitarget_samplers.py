@@ -262,24 +262,34 @@ def test_surrogate_gradient_and_hessian_blocks_match_the_reference():
         assert np.abs(hess[0:2, 2:4]).max() > 1.0  # the overlapping pair's cross block
 
 
+def _guard_case(rates, n_clutter):
+    """Two targets 8.5 apart with ``rates`` points each among ``n_clutter`` clutter points
+    over 30 x 30: the scan, its record and stored particles, on a fixed seed."""
+    rng = np.random.default_rng(12)
+    pos = np.array([[0.0, 0.0], [8.0, 3.0]])
+    lik = MultiTargetLikelihood([float(r) for r in rates], lambda_clutter=float(n_clutter),
+                                clutter_area=900.0)
+    pts = [pos[t] + rng.standard_normal((rates[t], 2)) for t in range(2)]
+    z = np.concatenate([*pts, rng.uniform(-15, 15, (n_clutter, 2))])
+    zx, zy = np.ascontiguousarray(z[:, 0]), np.ascontiguousarray(z[:, 1])
+    prev = _prev(rng, np.column_stack([pos, np.zeros((2, 2))]), 500)
+    return prev, zx, zy, lik.scan_record(zx, zy)
+
+
+def _guarded_run(case, guard):
+    prev, zx, zy, rec = case
+    return multi_delayed_scan(prev, zx, zy, MOTION, _chain(400, 100, 2), rec, guard,
+                              np.random.default_rng(1))
+
+
 def test_guard_switches_the_screen_off_where_a_target_has_few_points():
     # Target 0 returns 60 points a scan, target 1 only 4: the mode of target 1 explains fewer
     # than GUARD_MIN_TARGET points, so its moves are exact MH (reason 1); target 0 keeps its
     # screen. guard = 0 never switches it off.
-    rng = np.random.default_rng(12)
-    pos = np.array([[0.0, 0.0], [8.0, 3.0]])
-    lik = MultiTargetLikelihood([60.0, 4.0], lambda_clutter=200.0, clutter_area=900.0)
-    pts = [pos[0] + rng.standard_normal((60, 2)), pos[1] + rng.standard_normal((4, 2)),
-           rng.uniform(-15, 15, (200, 2))]
-    z = np.concatenate(pts)
-    zx, zy = np.ascontiguousarray(z[:, 0]), np.ascontiguousarray(z[:, 1])
-    prev = _prev(rng, np.column_stack([pos, np.zeros((2, 2))]), 500)
-    rec = lik.scan_record(zx, zy)
-    on = multi_delayed_scan(prev, zx, zy, MOTION, _chain(400, 100, 2), rec, 0.5,
-                            np.random.default_rng(1))
+    case = _guard_case((60, 4), 200)
+    on = _guarded_run(case, 0.5)
     np.testing.assert_array_equal(on.guarded, [0, 1])
-    off = multi_delayed_scan(prev, zx, zy, MOTION, _chain(400, 100, 2), rec, 0.0,
-                             np.random.default_rng(1))
+    off = _guarded_run(case, 0.0)
     np.testing.assert_array_equal(off.guarded, [0, 0])
     # Guarded, target 1's moves are decided without the screen: each proposal pays the exact
     # ratio, so more of them reach it than when the screen decides.
@@ -291,19 +301,8 @@ def test_guard_switches_the_screen_off_where_the_second_stage_rejects():
     # screen off (reason 2). With 20 points a target among 1500 clutter points the surrogate
     # is rough enough that both targets' second stages reject some moves on this seed; at
     # guard 0.5 (they accept about 93 %) both screens stay on.
-    rng = np.random.default_rng(12)
-    pos = np.array([[0.0, 0.0], [8.0, 3.0]])
-    lik = MultiTargetLikelihood([20.0, 20.0], lambda_clutter=1500.0, clutter_area=900.0)
-    pts = [pos[0] + rng.standard_normal((20, 2)), pos[1] + rng.standard_normal((20, 2)),
-           rng.uniform(-15, 15, (1500, 2))]
-    z = np.concatenate(pts)
-    zx, zy = np.ascontiguousarray(z[:, 0]), np.ascontiguousarray(z[:, 1])
-    prev = _prev(rng, np.column_stack([pos, np.zeros((2, 2))]), 500)
-    rec = lik.scan_record(zx, zy)
-    strict = multi_delayed_scan(prev, zx, zy, MOTION, _chain(400, 100, 2), rec, 1.0,
-                                np.random.default_rng(1))
-    np.testing.assert_array_equal(strict.guarded, [2, 2])
-    usual = multi_delayed_scan(prev, zx, zy, MOTION, _chain(400, 100, 2), rec, 0.5,
-                               np.random.default_rng(1))
+    case = _guard_case((20, 20), 1500)
+    np.testing.assert_array_equal(_guarded_run(case, 1.0).guarded, [2, 2])
+    usual = _guarded_run(case, 0.5)
     np.testing.assert_array_equal(usual.guarded, [0, 0])
     assert usual.screen_accepted < usual.screened.sum()
