@@ -306,3 +306,12 @@ def test_guard_switches_the_screen_off_where_the_second_stage_rejects():
     usual = _guarded_run(case, 0.5)
     np.testing.assert_array_equal(usual.guarded, [0, 0])
     assert usual.screen_accepted < usual.screened.sum()
+
+
+def test_a_truth_whose_layout_differs_from_the_priors_is_refused():
+    # A (T, 1, 4) truth with a one-target (4,) prior would broadcast against the (T, 4)
+    # estimates in the RMSE: refused by name.
+    sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=3), seed=1)
+    with pytest.raises(ValueError, match="truth"):
+        smcmc.track(scans=sc.scans, model=sc.model, prior_mean=sc.prior_mean,
+                    prior_cov=sc.prior_cov, truth=sc.truth[:, None, :], n_iter=5, n_burn=1)

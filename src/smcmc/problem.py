@@ -137,7 +137,8 @@ def make_problem(scenario, scans, model, prior_mean, prior_cov, truth, times) ->
     k = n_targets_of(model)
     mean, cov = _prior(prior_mean, prior_cov, k)
     if truth is not None:
-        shape = (n, STATE_DIM) if k == 1 and np.ndim(truth) == 2 else (n, k, STATE_DIM)
+        # The truth's layout is the prior's: (T, 4) with a (4,) prior, (T, K, 4) with (K, 4).
+        shape = (n, STATE_DIM) if mean.ndim == 1 else (n, k, STATE_DIM)
         truth = v.finite_array("truth", truth, shape)
     dts = np.full(n, model.motion.dt)
     if times is not None:
