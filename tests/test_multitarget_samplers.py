@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import smcmc
-from smcmc.kernels.grid import build_grid, cell_span, union_cells
+from smcmc.kernels.grid import UNION_CELLS, build_grid, cell_span, union_cells
 from smcmc.kernels.moves import Chain
 from smcmc.kernels.multidelayed import multi_delayed_scan
 from smcmc.kernels.multitarget import multi_standard_scan, target_moves
@@ -52,7 +52,7 @@ def test_union_of_cells_covers_every_point_within_the_radius_once():
     grid = build_grid(zx, zy, r)
     assert grid.cell >= r
     assert sorted(grid.order) == list(range(3000))
-    out = np.empty(18, dtype=np.int64)
+    out = np.empty(UNION_CELLS, dtype=np.int64)
     for _ in range(200):
         a, b = rng.uniform(-60, 60, 2), rng.uniform(-60, 60, 2)
         n = union_cells(grid, a[0], a[1], b[0], b[1], r, out)
@@ -252,7 +252,7 @@ def test_surrogate_gradient_and_hessian_blocks_match_the_reference():
         cache, total = start_cache(rec, zx, zy, grid, state, MOTION.h)
         np.testing.assert_allclose(total, ref.terms.sum(), rtol=1e-12)
         g, hess, mass = np.zeros((3, 2)), np.zeros((6, 6)), np.zeros(3)
-        cells = np.empty(18, dtype=np.int64)
+        cells = np.empty(UNION_CELLS, dtype=np.int64)
         p = np.ascontiguousarray(state[:, :2])
         for t in range(3):
             _expansion_block(rec, grid, cache, p, t, cells, g, hess, True, mass)

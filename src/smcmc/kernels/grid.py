@@ -18,6 +18,8 @@ from numba import njit
 #: Most cells per point: a scan spread far wider than the cut-off (an outlier) gets wider cells
 #: rather than a grid that outgrows the scan.
 CELLS_PER_POINT = 4
+#: Most cells in the union of two 3 x 3 blocks (:func:`union_cells`): the size of its buffer.
+UNION_CELLS = 18
 
 
 class Grid(NamedTuple):
@@ -104,8 +106,8 @@ def union_cells(
     grid: Grid, ax: float, ay: float, bx: float, by: float, r: float, out: np.ndarray
 ) -> int:
     """Write the cells near ``(ax, ay)`` or ``(bx, by)`` (:func:`cell_span`) into ``out``, each
-    once, and return their number. ``out`` needs ``2 * 9`` entries when the cells are at least
-    ``r`` wide."""
+    once, and return their number. ``out`` needs :data:`UNION_CELLS` entries when the cells
+    are at least ``r`` wide."""
     a0, a1, a2, a3 = cell_span(grid, ax, ay, r)
     b0, b1, b2, b3 = cell_span(grid, bx, by, r)
     n = 0

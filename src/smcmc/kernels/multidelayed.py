@@ -41,7 +41,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from smcmc.kernels.grid import union_cells
+from smcmc.kernels.grid import UNION_CELLS, union_cells
 from smcmc.kernels.moves import Chain, Motion, block_position, keep, new_walk, start_at
 from smcmc.kernels.multitarget import (
     Cache,
@@ -176,7 +176,7 @@ def mode_search(rec: Targets, grid, cache: Cache, prev: np.ndarray, motion: Moti
     g = np.zeros((k, 2))
     hess = np.zeros((2 * k, 2 * k))
     mass = np.zeros(k)
-    cells = np.empty(18, dtype=np.int64)
+    cells = np.empty(UNION_CELLS, dtype=np.int64)
     visited = 0
     for _ in range(SWEEPS):
         for t in range(k):
@@ -291,7 +291,7 @@ def multi_delayed_scan(
     g = np.zeros((k, 2))
     hess = np.zeros((2 * k, 2 * k))
     mass = np.zeros(k)
-    cells = np.empty(18, dtype=np.int64)
+    cells = np.empty(UNION_CELLS, dtype=np.int64)
     for t in range(k):
         evaluations += _expansion_block(rec, grid, cache, pos, t, cells, g, hess, True, mass)
     guarded = np.zeros(k, dtype=np.int64)

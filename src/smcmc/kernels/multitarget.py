@@ -33,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from smcmc.kernels.grid import build_grid, union_cells
+from smcmc.kernels.grid import UNION_CELLS, build_grid, union_cells
 from smcmc.kernels.moves import (
     MOVE_JOINT,
     MOVE_REFINE,
@@ -113,8 +113,8 @@ def start_cache(rec: Targets, zx: np.ndarray, zy: np.ndarray, grid, x: np.ndarra
     cache = Cache(
         np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty((k, m)),
         np.empty(m), np.empty(m), np.empty(m), np.empty((k, m)),
-        np.empty(max(n_cells, 18), dtype=np.int64), np.zeros(n_cells, dtype=np.int64),
-        np.empty((k, 18), dtype=np.int64), np.zeros(k, dtype=np.int64),
+        np.empty(max(n_cells, UNION_CELLS), dtype=np.int64), np.zeros(n_cells, dtype=np.int64),
+        np.empty((k, UNION_CELLS), dtype=np.int64), np.zeros(k, dtype=np.int64),
     )
     for p in range(m):
         cache.zx[p] = zx[order[p]]
