@@ -45,6 +45,8 @@ CASES: tuple[tuple[str, dict[str, Any], dict[str, Any]], ...] = (
     ("standard-k2-joint", {"preset": "parallel", "lambda_target": 100.0},
      {"method": "standard", "moves": "joint"}),
     ("delayed-k2", {"preset": "crossing", "lambda_target": 100.0}, {"method": "delayed"}),
+    ("fast-k3", {"preset": "swarm", "n_targets": 3, "lambda_target": 100.0},
+     {"method": "subsampled", "audit": True}),
     ("standard-k3-full", {"preset": "swarm", "n_targets": 3, "lambda_target": 100.0},
      {"method": "standard", "index": False}),
 )

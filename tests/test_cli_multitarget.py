@@ -187,9 +187,10 @@ def test_bad_truth_table_of_k_targets(files, tmp_path, edit, match):
 @pytest.mark.parametrize(
     ("extra", "fragments"),
     [
-        (["--method", "subsampled"], ["--method subsampled", "K = 2", "delayed, standard"]),
-        (["--method", "bootstrap"], ["--method bootstrap", "K = 2"]),
-        (["--compare", "subsampled"], ["--compare subsampled", "K = 2"]),
+        (["--method", "bootstrap"],
+         ["--method bootstrap", "K = 2", "delayed, standard, subsampled"]),
+        (["--method", "kalman"], ["--method kalman", "K = 2"]),
+        (["--compare", "bootstrap"], ["--compare bootstrap", "K = 2"]),
     ],
 )
 def test_one_target_methods_are_refused(files, capsys, extra, fragments):

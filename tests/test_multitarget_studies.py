@@ -128,8 +128,8 @@ def test_one_target_studies_keep_their_hashes_and_records():
 
 def test_new_studies_parse_with_their_cells():
     targets = load_study("targets")
-    assert [m.label for m in targets.methods] == ["standard", "standard-full", "fast"]
-    assert [m.method for m in targets.methods] == ["standard", "standard", "delayed"]
+    assert [m.label for m in targets.methods] == ["standard", "standard-full", "fast", "delayed"]
+    assert [m.method for m in targets.methods] == ["standard", "standard", "subsampled", "delayed"]
     assert dict(targets.methods[1].options) == {"index": False}
     assert targets.reference == "standard" and targets.several_targets
     cells = {s.label: s for s in targets.resolve()}
@@ -147,8 +147,10 @@ def test_new_studies_parse_with_their_cells():
     assert [s.label for s in targets.quick_preset().resolve()] == ["K=1", "K=2", "K=5", "K=10"]
 
     separation = load_study("separation")
-    assert [m.method for m in separation.methods] == ["standard", "delayed", "cluster-track"]
-    assert [m.label for m in separation.methods] == ["standard", "fast", "cluster-track"]
+    assert [m.method for m in separation.methods] == [
+        "standard", "subsampled", "delayed", "cluster-track"
+    ]
+    assert [m.label for m in separation.methods] == ["standard", "fast", "delayed", "cluster-track"]
     cells = {s.label: s for s in separation.resolve()}
     assert list(cells) == [
         "s=1", "s=2", "s=3", "s=5", "s=10", "s=3,clutter=8000", "s=10,clutter=8000",
@@ -165,7 +167,7 @@ def test_new_studies_parse_with_their_cells():
     )
 
     lowrate = load_study("lowrate")
-    assert [m.label for m in lowrate.methods] == ["standard", "fast"]
+    assert [m.label for m in lowrate.methods] == ["standard", "fast", "delayed"]
     for s, rate in zip(lowrate.resolve(), (5.0, 20.0), strict=True):
         assert s.scenario["n_targets"] == 5
         assert s.scenario["lambda_target"] == [rate] * 5
@@ -273,14 +275,14 @@ def test_quick_presets_run_end_to_end(name, tmp_path):
     assert ratio.xs("standard", level="method").isna().all()
     assert ratio.drop("standard", level="method").notna().all()
     if name == "targets":
-        assert set(cost_slopes(table)) == {"standard", "standard-full", "fast"}
+        assert set(cost_slopes(table)) == {"standard", "standard-full", "fast", "delayed"}
 
 
 def test_study_suite_prints_the_several_target_table(tmp_path):
     data = load_study("separation").to_dict()
     study = tiny_quick("separation")
     raw = run_study_suite(tmp_path / "bench", study, cells=["s=3", "s=10"])
-    assert set(raw["method"]) == {"standard", "fast", "cluster-track"}
+    assert set(raw["method"]) == {"standard", "fast", "delayed", "cluster-track"}
     assert {"gospa", "gospa_missed", "n_targets"} <= set(raw.columns)
     assert "gospa_scan" not in raw.columns and "assigned_rmse" not in raw.columns
     table = summary_table(raw, [m["label"] for m in data["methods"]], "standard")

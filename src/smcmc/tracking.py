@@ -27,7 +27,7 @@ from smcmc.scenario import Scenario
 #: The methods that track ``K > 1`` targets (a :class:`~smcmc.multitarget.MultiTargetLikelihood`
 #: of several targets); :func:`track` refuses the others before running. A method that learns
 #: to track several targets adds its name here.
-MULTI_TARGET_METHODS = frozenset({"standard", "delayed"})
+MULTI_TARGET_METHODS = frozenset({"standard", "subsampled", "delayed"})
 
 
 def track(

@@ -4,18 +4,12 @@ with the correction on the full data; with several targets, the per-target scree
 
 from __future__ import annotations
 
-import dataclasses
-
 from smcmc.filters.common import PROPOSAL_COV
-from smcmc.filters.multitarget import INDEX, MOVES, is_multi, run_multi
+from smcmc.filters.multitarget import MOVES, MULTI_INDEX, is_multi, run_multi
 from smcmc.filters.registry import register
 from smcmc.filters.screened import GUARD, KAPPA, NEWTON, ORDER, RHO, SETTLE, _run_screened
 from smcmc.kernels.screened import ScreenConfig
 from smcmc.problem import Problem
-
-#: With one target the screen's own exactly summed stratum and far-point shortcut serve the
-#: correction; the index applies to the multi-target kernel.
-MULTI_INDEX = dataclasses.replace(INDEX, help="with several targets: " + INDEX.help)
 
 
 @register(

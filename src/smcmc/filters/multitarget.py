@@ -5,10 +5,13 @@ sampler uses the index."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from smcmc.filters.common import _chain, chain_settings
 from smcmc.kernels.multidelayed import multi_delayed_scan
+from smcmc.kernels.multisubsampled import SubConfig, multi_subsampled_scan
 from smcmc.kernels.multitarget import (
     MIXES,
     acceptance_by_kind,
@@ -27,6 +30,9 @@ INDEX = Option(
     "measurement model of your own (the index knows uniform clutter, clutter maps and several "
     "targets)",
 )
+#: The screened samplers' index option: with one target the screen's own exactly summed stratum
+#: and far-point shortcut serve the correction; the index applies to the multi-target kernels.
+MULTI_INDEX = dataclasses.replace(INDEX, help="with several targets: " + INDEX.help)
 MOVES = Option(
     "moves", "choice", "per-target",
     "move mix with several targets: 'per-target' (all-block, per-target joint draws and "
@@ -37,16 +43,25 @@ MOVES = Option(
 
 
 def run_multi(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick,
-              delayed: bool) -> dict:
-    """The standard sampler (``delayed=False``) or exact delayed acceptance on the multi-target
-    kernels; options ``proposal_cov``, ``index``, ``moves``."""
+              delayed: bool, subsample: bool = False) -> dict:
+    """The standard sampler (``delayed=False``), exact delayed acceptance (``delayed``) or the
+    fast sampler (``subsample``: the screen with subsampled second stages) on the multi-target
+    kernels; options ``proposal_cov``, ``index``, ``moves`` and the screen's and
+    subsampling's."""
     moves = target_moves(problem.n_targets, opts["moves"])
     chain = chain_settings(n_iter, n_burn, opts, moves)
     meas = problem.model.measurement
+    cfg = None
+    if subsample:
+        delayed = True
+        cfg = SubConfig(opts["delta"], opts["gamma"], opts["p"], opts["first_batch"],
+                        opts["strata"], opts["audit"], opts["guard"])
 
     def scan(k, prev, motion, rng):
         zx, zy = problem.zx[k], problem.zy[k]
         rec = targets_record(meas, zx, zy, opts["index"])
+        if cfg is not None:
+            return multi_subsampled_scan(prev, zx, zy, motion, chain, rec, cfg, rng)
         if delayed:
             return multi_delayed_scan(prev, zx, zy, motion, chain, rec, opts["guard"], rng)
         return multi_standard_scan(prev, zx, zy, motion, chain, rec, rng)
@@ -75,6 +90,30 @@ def run_multi(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick
                 "second_stage_acceptance": int(np.count_nonzero(guarded == 2)),
                 "target_scans": int(guarded.size),
             },
+        }
+        if cfg is not None:
+            out["diagnostics"].update(_subsample_summary(c, screened, cfg.audit))
+    return out
+
+
+def _subsample_summary(c: dict, screened: int, audit: bool) -> dict:
+    """The subsampled second stages of a run (:class:`~smcmc.kernels.multisubsampled.
+    MultiSubsampledScan`'s counters summed over the scans)."""
+    n_sub = int(c["subsampled"].sum())
+    scans = max(len(c["exact_points"]), 1)
+    out = {
+        "subsampled_fraction": float(n_sub / max(screened, 1)),
+        "mean_drawn": float(c["drawn"].sum() / max(n_sub, 1)),
+        "mean_exact_stratum": float(c["exact_points"].sum() / scans),
+        "mean_sampled_population": float(c["sampled_points"].sum() / scans),
+        "refreshes": int(c["refreshes"].sum()),
+    }
+    if audit:
+        disagree = int(c["disagreements"].sum())
+        out["audit"] = {
+            "decisions": n_sub,
+            "disagreements": disagree,
+            "disagreement_fraction": float(disagree / max(n_sub, 1)),
         }
     return out
 

@@ -19,6 +19,7 @@ from smcmc.filters.common import (
     chain_settings,
     subsample_diagnostics,
 )
+from smcmc.filters.multitarget import MOVES, MULTI_INDEX, is_multi, run_multi
 from smcmc.filters.registry import register
 from smcmc.filters.screened import GUARD, KAPPA, NEWTON, ORDER, RHO, SETTLE, _run_screened
 from smcmc.kernels.screened import ScreenConfig
@@ -95,6 +96,8 @@ OPTIONS: tuple[Option, ...] = (
         cli_help="subsample every point with the global bound (no exactly summed stratum)",
     ),
     _fast(GUARD),
+    _fast(MULTI_INDEX),
+    _fast(MOVES),
 )
 
 
@@ -105,7 +108,16 @@ OPTIONS: tuple[Option, ...] = (
 )
 def _run_subsampled(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
     if opts["variant"] == "paper":
+        if is_multi(problem):
+            raise ValueError('variant="paper" tracks one target; with several use the default '
+                             'variant="fast"')
         return _run_paper(problem, base, n_iter, n_burn, opts, tick)
+    if is_multi(problem):
+        if opts["order"] != 2 or not opts["delayed"]:
+            raise ValueError("with several targets the fast variant screens with the "
+                             "second-order surrogate: order must be 2 and delayed true")
+        return run_multi(problem, base, n_iter, n_burn, opts, tick, delayed=True,
+                         subsample=True)
     cfg = ScreenConfig(
         order=opts["order"], delayed=opts["delayed"], subsample=True, delta=opts["delta"],
         gamma=opts["gamma"], p=opts["p"], first_batch=opts["first_batch"],

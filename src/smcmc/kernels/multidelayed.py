@@ -168,10 +168,12 @@ def _predictive(prev: np.ndarray, motion: Motion, t: int) -> tuple:
 
 @njit(cache=True)
 def mode_search(rec: Targets, grid, cache: Cache, prev: np.ndarray, motion: Motion,
-                pos: np.ndarray) -> int:
+                pos: np.ndarray, tol: float = 0.0) -> int:
     """Move the cache's state to the mode of every target's position given the others (module
-    docstring), starting from ``pos`` (K, 2), which it overwrites. Returns the points
-    visited."""
+    docstring), starting from ``pos`` (K, 2), which it overwrites. A target's steps stop once
+    its Newton decrement (twice the log posterior's predicted gain) is below ``tol``: near the
+    mode a step gains less than the sums' rounding, and its halvings would each pay for an
+    exact ratio to find that out. Returns the points visited."""
     k = pos.shape[0]
     g = np.zeros((k, 2))
     hess = np.zeros((2 * k, 2 * k))
@@ -197,6 +199,8 @@ def mode_search(rec: Targets, grid, cache: Cache, prev: np.ndarray, motion: Moti
                 if a00 < 0.0 and det > 0.0:
                     s0 = -(a11 * gr0 - a01 * gr1) / det
                     s1 = -(-a01 * gr0 + a00 * gr1) / det
+                    if s0 * gr0 + s1 * gr1 < tol:
+                        break
                 else:
                     # Not concave here: a step along the gradient, scaled by the predictive.
                     vdet = v00 * v11 - v01 * v01

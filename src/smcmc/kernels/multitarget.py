@@ -33,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from smcmc.kernels.grid import UNION_CELLS, build_grid, union_cells
+from smcmc.kernels.grid import UNION_CELLS, build_grid, cell_span, union_cells
 from smcmc.kernels.moves import (
     MOVE_JOINT,
     MOVE_REFINE,
@@ -106,12 +106,14 @@ class Cache(NamedTuple):
 def start_cache(rec: Targets, zx: np.ndarray, zy: np.ndarray, grid, x: np.ndarray,
                 h: np.ndarray) -> tuple[Cache, float]:
     """The :class:`Cache` of state ``x`` (K, 4) on a scan bucketed by ``grid``; its
-    log-likelihood ``sum log S_i``."""
+    log-likelihood ``sum log S_i``. A target's shares are computed in the cells within its
+    cut-off radius only (they are 0 beyond it), so the cost is the points near the targets,
+    not ``M K``."""
     m, k = zx.shape[0], x.shape[0]
     n_cells = grid.start.shape[0] - 1
     order = grid.order
     cache = Cache(
-        np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty((k, m)),
+        np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.zeros((k, m)),
         np.empty(m), np.empty(m), np.empty(m), np.empty((k, m)),
         np.empty(max(n_cells, UNION_CELLS), dtype=np.int64), np.zeros(n_cells, dtype=np.int64),
         np.empty((k, UNION_CELLS), dtype=np.int64), np.zeros(k, dtype=np.int64),
@@ -124,10 +126,12 @@ def start_cache(rec: Targets, zx: np.ndarray, zy: np.ndarray, grid, x: np.ndarra
         cache.s[p] = cache.c[p]
     for t in range(k):
         p0, p1 = block_position(h, x, t)
-        for p in range(m):
-            w = share(rec, t, cache.zx[p] - p0, cache.zy[p] - p1)
-            cache.u[t, p] = w
-            cache.s[p] += w
+        i0, i1, j0, j1 = cell_span(grid, p0, p1, rec.radius[t])
+        for iy in range(j0, j1 + 1):
+            for p in range(grid.start[iy * grid.nx + i0], grid.start[iy * grid.nx + i1 + 1]):
+                w = share(rec, t, cache.zx[p] - p0, cache.zy[p] - p1)
+                cache.u[t, p] = w
+                cache.s[p] += w
     total = 0.0
     for p in range(m):
         cache.log_s[p] = np.log(cache.s[p])

@@ -1,0 +1,756 @@
+"""One scan for ``K`` targets with the surrogate screen of :mod:`smcmc.kernels.multidelayed` and
+its second stage decided by adaptive subsampling: the fast sampler with several targets.
+
+**The second stage.** A move of target ``t`` that passed the screen (surrogate change ``dL~``)
+is accepted when ``dL - dL~ > log u``, ``dL`` the exact indexed ratio. Split over the points,
+``dL - dL~ = sum_i (dl_i - p_i)`` with ``p_i`` point ``i``'s part of the surrogate change. The
+points that can matter are those within reach of target ``t``: ``|z_i - p^_t| <= radius_t +
+ball_t`` (the cut-off disc's radius, :mod:`smcmc.kernels.targets`, plus the ball below); beyond
+it ``t``'s share is 0 for every position in the ball, so neither ``dl_i`` nor ``p_i`` differs
+from 0. Of the points within reach,
+
+* a point where another target's share can exceed ``INFLUENCE c_i / K`` (that target anywhere
+  in its ball) is *shared*; the cross blocks of the surrogate live there, and it is summed
+  exactly (stratum ``E_t``);
+* every other point is *solo*: whatever the other targets do within their balls, its term as a
+  function of ``p_t`` is the one-target term ``log(c_i + u_it)`` up to the others' shares,
+  which change it by at most :data:`INFLUENCE` (added to the stopping rule's half-width), and
+  its ``p_i`` is the one-target second-order proxy at ``p^_t`` (:mod:`smcmc.kernels.proxy`).
+  Its residual ``r_i = dl_i - p_i`` is the difference of two Taylor remainders, so ``|r_i| <=
+  T_i min((|h|^3 + |k|^3)/6, |k - h| max(|h|, |k|)^2 / 2)``
+  (:func:`~smcmc.kernels.proxy.residual_range`) with ``h, k`` the current and proposed
+  offsets of ``p_t`` from ``p^_t`` and ``T_i`` the point's third-derivative bound over the
+  ball (:func:`~smcmc.kernels.likelihood.mixture_point_bound` with its ``c_i``). Solo points
+  with a large ``T_i`` join ``E_t`` (strata); the rest (``R_t``) is subsampled with the
+  empirical Bernstein rule of the paper's Algorithm 3 and the range ``2 max_{R_t} T_i
+  (...)``.
+
+The sum over ``E_t`` is exact: ``sum_{E_t} (dl_i - p_i) = sum_{E_t} dl_i - dL~ + sum_{R_t} p_i``,
+the last sum from the stored column sums of ``R_t``'s proxies, so no point's cross terms are
+needed. Each decision differs from the exact one with probability at most ``delta`` (the audit
+counts the disagreements).
+
+**The ball** of target ``t`` is :data:`~smcmc.kernels.screened.BALL_SDS` standard deviations of
+the surrogate's likelihood block ``-H_tt`` around ``p^_t``. A one-target move is subsampled only
+while every target's current position, and the proposal, lie in their balls; otherwise, for a
+guarded target, and for all-target draws, the move is decided on the exact indexed ratio as in
+:mod:`smcmc.kernels.multidelayed`. Which way a decision is computed depends on the current state
+and the proposal only.
+
+**The cache.** Subsampled decisions read a solo point's current term from a per-row cache
+valid for the target's current position (one ``exp`` and one ``log`` a drawn point otherwise)
+and do not update the shared intensity cache of :mod:`smcmc.kernels.multitarget` at solo points
+when they accept: only ``E_t``'s entries are committed. The solo entries of a target whose
+subsampled moves were accepted are brought up to date before any exact ratio reads them, and a
+solo point of ``t`` in another target's exact stratum (``t``'s share matters there, the
+other's does not) is brought up to date when that stratum is summed.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from smcmc.kernels.grid import UNION_CELLS, cell_span
+from smcmc.kernels.likelihood import mixture_point_bound
+from smcmc.kernels.moves import Chain, Motion, block_position, keep, new_walk, start_at
+from smcmc.kernels.multidelayed import (
+    _deviations,
+    _expansion_block,
+    _predictive,
+    _surrogate_change,
+    mode_search,
+)
+from smcmc.kernels.multitarget import (
+    CANCEL,
+    Cache,
+    accept_move,
+    commit_move,
+    is_all_block,
+    move_ratio,
+    one_target_ratio,
+    propose_move,
+    scan_grid,
+    start_cache,
+)
+from smcmc.kernels.proxy import move_coefficients, residual_range
+from smcmc.kernels.screened import BALL_SDS, GUARD_MIN_TARGET
+from smcmc.kernels.subsample import UNIFORM_BLOCK, look_schedule, merge_batch
+from smcmc.kernels.targets import Targets, share
+
+#: Columns of a subsampled row: the point, its clutter intensity and its proxy numbers
+#: ``[g_x, g_y, H_xx, H_xy, H_yy]`` at the expansion point (:mod:`smcmc.kernels.proxy`).
+RZX, RZY, RC, RG0 = 0, 1, 2, 3
+ROW_WIDTH = 8
+#: A point is another target's only if every other target's share there stays below
+#: ``INFLUENCE c_i / K`` wherever that target is in its ball (module docstring): the others then
+#: change the point's term by at most ``INFLUENCE`` between any two of their positions, which
+#: the stopping rule adds to its half-width.
+INFLUENCE = 1e-10
+#: The mode search's Newton decrement at which a target's steps stop
+#: (:func:`~smcmc.kernels.multidelayed.mode_search`): a predicted gain of 5e-7 nats, a step of
+#: about 0.001 of the posterior's standard deviation.
+MODE_TOL = 1e-6
+#: Strata candidates ``T_i > T_max 2^-(j+1)``, ``j = 0 .. STRATA_LEVELS - 1``.
+STRATA_LEVELS = 40
+
+
+class SubConfig(NamedTuple):
+    """Settings of :func:`multi_subsampled_scan` (validated by :mod:`smcmc.filters`)."""
+
+    delta: float
+    gamma: float
+    p: float
+    first_batch: int
+    strata: bool  # solo points with large bounds join the exactly summed stratum
+    audit: bool
+    guard: float
+
+
+class MultiSubsampledScan(NamedTuple):
+    """What :func:`multi_subsampled_scan` returns for one scan.
+
+    Attributes
+    ----------
+    kept, accepted, screened, evaluations, corrected, screen_accepted, guarded :
+        as :class:`~smcmc.kernels.multidelayed.MultiDelayedScan`; ``corrected`` counts, for a
+        subsampled second stage, the points of ``E_t`` and the points drawn (the paper's
+        ``S``).
+    subsampled : int
+        Second stages decided by subsampling (the others on the exact indexed ratio).
+    drawn : int
+        Points drawn by those decisions.
+    exact_points : int
+        ``sum_t |E_t|``, the exactly summed strata.
+    sampled_points : int
+        ``sum_t |R_t|``, the subsampled populations.
+    refreshes : int
+        Times a target's solo entries of the intensity cache were brought up to date.
+    disagreements : int
+        Subsampled decisions that differ from the exact one (with ``audit``; else 0).
+    """
+
+    kept: np.ndarray
+    accepted: np.ndarray
+    screened: np.ndarray
+    evaluations: int
+    corrected: int
+    screen_accepted: int
+    guarded: np.ndarray
+    subsampled: int
+    drawn: int
+    exact_points: int
+    sampled_points: int
+    refreshes: int
+    disagreements: int
+
+
+class Strata(NamedTuple):
+    """Every target's exactly summed stratum and subsampled rows (module docstring).
+
+    Target ``t``'s exact stratum is ``exact[exact_lo[t]:exact_lo[t + 1]]`` (cache positions),
+    its subsampled rows ``rows[lo[t]:lo[t + 1]]`` with their cache positions ``idx``, the
+    current terms ``cur`` (valid where ``stamp`` equals the target's generation), the
+    proposal's terms of the last decision ``prop`` and a permutation ``perm`` of the segment's
+    rows; ``owner[p]`` (M,) is the target whose rows hold cache position ``p`` (-1: none).
+    ``sums[t]`` holds the column sums of the rows' proxy numbers, ``row_bound`` each row's
+    ``T_i`` and ``bound[t]`` the segment's largest, ``ball[t]`` the ball's radius (``inf``: no
+    ball, the target reaches every point) and ``sched_lo``, ``ends``, ``logs`` each segment's
+    look schedule (:func:`~smcmc.kernels.subsample.look_schedule`)."""
+
+    exact_lo: np.ndarray
+    exact: np.ndarray
+    lo: np.ndarray
+    rows: np.ndarray
+    idx: np.ndarray
+    cur: np.ndarray
+    prop: np.ndarray
+    stamp: np.ndarray
+    perm: np.ndarray
+    owner: np.ndarray
+    sums: np.ndarray
+    row_bound: np.ndarray
+    bound: np.ndarray
+    ball: np.ndarray
+    sched_lo: np.ndarray
+    ends: np.ndarray
+    logs: np.ndarray
+
+
+@njit(inline="always")
+def _ball(hess: np.ndarray, t: int) -> float:
+    """``BALL_SDS`` standard deviations of ``-H_tt``, or ``inf`` where it is not positive
+    definite."""
+    a, b, c = -hess[2 * t, 2 * t], -hess[2 * t, 2 * t + 1], -hess[2 * t + 1, 2 * t + 1]
+    det = a * c - b * b
+    if not (a > 0.0 and det > 0.0):
+        return math.inf
+    lam_min = 0.5 * (a + c) - math.sqrt(0.25 * (a - c) ** 2 + b * b)
+    if not lam_min > 0.0:
+        return math.inf
+    return BALL_SDS / math.sqrt(lam_min)
+
+
+@njit(inline="always")
+def _within(zx: float, zy: float, e0: float, e1: float, reach: float) -> bool:
+    return (zx - e0) ** 2 + (zy - e1) ** 2 <= reach * reach
+
+
+@njit(cache=True)
+def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.ndarray,
+                 active: np.ndarray, cfg: SubConfig) -> Strata:
+    """The strata of every target whose moves may be subsampled (``active[t]``), expanded at
+    ``pos`` (K, 2), with the surrogate's Hessian ``hess`` for the balls (module docstring)."""
+    k, m = pos.shape[0], cache.zx.shape[0]
+    ball = np.empty(k)
+    reach = np.empty(k)
+    influence = np.empty(k)
+    c_min = math.inf
+    for p in range(m):
+        c_min = min(c_min, cache.c[p])
+    for t in range(k):
+        ball[t] = _ball(hess, t)
+        reach[t] = rec.radius[t] + ball[t]
+        influence[t] = min(_influence_radius(rec, t, c_min, k) + ball[t], reach[t])
+    count = np.zeros(m, dtype=np.int64)
+    for t in range(k):
+        i0, i1, j0, j1 = cell_span(grid, pos[t, 0], pos[t, 1], influence[t])
+        for iy in range(j0, j1 + 1):
+            for ix in range(i0, i1 + 1):
+                cj = iy * grid.nx + ix
+                for p in range(grid.start[cj], grid.start[cj + 1]):
+                    if _within(cache.zx[p], cache.zy[p], pos[t, 0], pos[t, 1], influence[t]):
+                        count[p] += 1
+    # Two passes per target: count the strata's sizes, then fill them.
+    exact_lo = np.zeros(k + 1, dtype=np.int64)
+    lo = np.zeros(k + 1, dtype=np.int64)
+    members = np.empty(m, dtype=np.int64)
+    tb = np.empty(m)
+    exact_parts = []
+    row_parts = []
+    bound_parts = []
+    bound = np.zeros(k)
+    for t in range(k):
+        if not (active[t] and math.isfinite(ball[t])):
+            exact_parts.append(np.empty(0, dtype=np.int64))
+            row_parts.append(np.empty(0, dtype=np.int64))
+            bound_parts.append(np.empty(0))
+            continue
+        p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
+        tr = 0.5 * (p00 + p11)
+        lam_max = tr + math.sqrt(max(tr * tr - (p00 * p11 - p01 * p01), 0.0))
+        rho = ball[t] * math.sqrt(lam_max)
+        scale = lam_max**1.5
+        log_a = math.log(rec.a[t])
+        n = 0
+        n_shared = 0
+        t_max = 0.0
+        i0, i1, j0, j1 = cell_span(grid, pos[t, 0], pos[t, 1], reach[t])
+        for iy in range(j0, j1 + 1):
+            for ix in range(i0, i1 + 1):
+                cj = iy * grid.nx + ix
+                for p in range(grid.start[cj], grid.start[cj + 1]):
+                    if not _within(cache.zx[p], cache.zy[p], pos[t, 0], pos[t, 1], reach[t]):
+                        continue
+                    members[n] = p
+                    mine = _within(cache.zx[p], cache.zy[p], pos[t, 0], pos[t, 1], influence[t])
+                    if count[p] - (1 if mine else 0) >= 1:
+                        tb[n] = math.inf  # shared: always summed exactly
+                        n_shared += 1
+                    else:
+                        dx, dy = cache.zx[p] - pos[t, 0], cache.zy[p] - pos[t, 1]
+                        d = math.sqrt(p00 * dx * dx + 2.0 * p01 * dx * dy + p11 * dy * dy)
+                        c = cache.c[p]
+                        log_kappa = math.log(c) - log_a if c > 0.0 else -math.inf
+                        tb[n] = mixture_point_bound(d, rho, scale, log_kappa)
+                        t_max = max(t_max, tb[n])
+                    n += 1
+        cut = _strata_cut(tb[:n], t_max, n - n_shared) if cfg.strata else math.inf
+        n_exact = 0
+        for j in range(n):
+            if _summed(tb[j], cut):
+                n_exact += 1
+        ex = np.empty(n_exact, dtype=np.int64)
+        rw = np.empty(n - n_exact, dtype=np.int64)
+        rb = np.empty(n - n_exact)
+        a_, b_ = 0, 0
+        rest = 0.0
+        for j in range(n):
+            if _summed(tb[j], cut):
+                ex[a_] = members[j]
+                a_ += 1
+            else:
+                rw[b_] = members[j]
+                rb[b_] = tb[j]
+                b_ += 1
+                rest = max(rest, tb[j])
+        bound[t] = rest
+        exact_parts.append(ex)
+        row_parts.append(rw)
+        bound_parts.append(rb)
+    for t in range(k):
+        exact_lo[t + 1] = exact_lo[t] + exact_parts[t].shape[0]
+        lo[t + 1] = lo[t] + row_parts[t].shape[0]
+    exact_all = np.empty(exact_lo[k], dtype=np.int64)
+    rows_idx = np.empty(lo[k], dtype=np.int64)
+    row_bound = np.empty(lo[k])
+    for t in range(k):
+        exact_all[exact_lo[t]:exact_lo[t + 1]] = exact_parts[t]
+        rows_idx[lo[t]:lo[t + 1]] = row_parts[t]
+        row_bound[lo[t]:lo[t + 1]] = bound_parts[t]
+    nr = lo[k]
+    rows = np.empty((nr, ROW_WIDTH))
+    sums = np.zeros((k, 5))
+    sched_lo = np.zeros(k + 1, dtype=np.int64)
+    end_parts = []
+    log_parts = []
+    for t in range(k):
+        p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
+        for r in range(lo[t], lo[t + 1]):
+            p = rows_idx[r]
+            dx, dy = cache.zx[p] - pos[t, 0], cache.zy[p] - pos[t, 1]
+            u = share(rec, t, dx, dy)
+            tot = cache.c[p] + u
+            w = u / tot if tot > 0.0 else 0.0
+            gx, gy = p00 * dx + p01 * dy, p01 * dx + p11 * dy
+            b = w * (1.0 - w)
+            row = rows[r]
+            row[RZX], row[RZY], row[RC] = cache.zx[p], cache.zy[p], cache.c[p]
+            row[RG0] = w * gx
+            row[RG0 + 1] = w * gy
+            row[RG0 + 2] = b * gx * gx - w * p00
+            row[RG0 + 3] = b * gx * gy - w * p01
+            row[RG0 + 4] = b * gy * gy - w * p11
+            for c in range(5):
+                sums[t, c] += row[RG0 + c]
+        ends, logs = look_schedule(lo[t + 1] - lo[t], cfg.first_batch, cfg.gamma, cfg.delta,
+                                   cfg.p)
+        end_parts.append(ends)
+        log_parts.append(logs)
+        sched_lo[t + 1] = sched_lo[t] + ends.shape[0]
+    all_ends = np.empty(sched_lo[k], dtype=np.int64)
+    all_logs = np.empty(sched_lo[k])
+    for t in range(k):
+        all_ends[sched_lo[t]:sched_lo[t + 1]] = end_parts[t]
+        all_logs[sched_lo[t]:sched_lo[t + 1]] = log_parts[t]
+    perm = np.arange(nr)
+    stamp = np.full(nr, -1, dtype=np.int64)
+    owner = np.full(m, -1, dtype=np.int64)
+    for t in range(k):
+        for r in range(lo[t], lo[t + 1]):
+            owner[rows_idx[r]] = t
+    return Strata(exact_lo, exact_all, lo, rows, rows_idx, np.empty(nr), np.empty(nr), stamp,
+                  perm, owner, sums, row_bound, bound, ball, sched_lo, all_ends, all_logs)
+
+
+@njit(inline="always")
+def _influence_radius(rec: Targets, t: int, c_min: float, k: int) -> float:
+    """The Euclidean distance beyond which target ``t``'s share is below ``INFLUENCE c_min /
+    K``: ``q > 2 log(a_t K / (INFLUENCE c_min))``; ``inf`` without clutter."""
+    if not c_min > 0.0:
+        return math.inf
+    q = 2.0 * (math.log(rec.a[t]) + math.log(k) - math.log(INFLUENCE) - math.log(c_min))
+    p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
+    tr = 0.5 * (p00 + p11)
+    lam_min = tr - math.sqrt(max(tr * tr - (p00 * p11 - p01 * p01), 0.0))
+    return math.sqrt(max(q, 0.0) / lam_min)
+
+
+@njit(inline="always")
+def _summed(bound: float, cut: float) -> bool:
+    """Whether a point goes to the exact stratum: shared (``inf``) or above the cut."""
+    return not math.isfinite(bound) or bound > cut
+
+
+@njit(inline="always")
+def _strata_cut(tb: np.ndarray, t_max: float, n_solo: int) -> float:
+    """The bound above which a solo point is summed exactly: the candidate ``T_max 2^-(j+1)``
+    that minimises the points summed exactly plus a quarter of the solo points scaled by the
+    rest's bound (the draws of a decision shrink in proportion to its range). Speed only: every
+    choice leaves the decisions valid. Shared points (``inf``) are always above it."""
+    if not t_max > 0.0:
+        return t_max
+    counts = np.zeros(STRATA_LEVELS + 1, dtype=np.int64)
+    for j in range(tb.shape[0]):
+        v = tb[j]
+        if not math.isfinite(v):
+            continue
+        if v <= 0.0:
+            counts[STRATA_LEVELS] += 1
+            continue
+        lvl = min(STRATA_LEVELS, int(math.floor(-math.log2(v / t_max))))  # noqa: RUF046
+        counts[lvl] += 1
+    budget = 0.25 * n_solo
+    best = budget
+    best_cut = math.inf
+    above = 0
+    for j in range(STRATA_LEVELS):
+        above += counts[j]
+        cost = above + budget * 2.0 ** (-(j + 1))
+        if cost < best:
+            best = cost
+            best_cut = t_max * 2.0 ** (-(j + 1))
+    return best_cut
+
+
+@njit(inline="always")
+def _exact_part(rec: Targets, cache: Cache, st: Strata, t: int, n0: float, n1: float,
+                x: np.ndarray, h: np.ndarray, tgen: np.ndarray, synced: np.ndarray,
+                seen: np.ndarray) -> float:
+    """``sum_i dl_i`` over target ``t``'s exact stratum for ``t`` moved to ``(n0, n1)``, the
+    new entries in the cache's scratch (as :func:`~smcmc.kernels.multitarget.
+    one_target_ratio`, its cancellation rule included). A point that another target's rows hold
+    (``st.owner``) is first brought up to that target's current position in ``x`` if its
+    subsampled moves have moved it since (module docstring)."""
+    u, s_cur = cache.u, cache.s
+    exact = st.exact
+    total = 0.0
+    for j in range(st.exact_lo[t], st.exact_lo[t + 1]):
+        p = exact[j]
+        o = st.owner[p]
+        if o >= 0 and tgen[o] != synced[o] and seen[p] != tgen[o]:
+            _resync(rec, cache, o, p, x, h)
+            seen[p] = tgen[o]
+        w = share(rec, t, cache.zx[p] - n0, cache.zy[p] - n1)
+        cache.new_u[p] = w
+        v = s_cur[p] - u[t, p] + w
+        if v < CANCEL * s_cur[p]:
+            v = cache.c[p] + w
+            for r in range(u.shape[0]):
+                if r != t:
+                    v += u[r, p]
+        cache.new_s[p] = v
+        lg = np.log(v)
+        cache.new_log[p] = lg
+        total += lg - cache.log_s[p]
+    return total
+
+
+@njit(inline="always")
+def _resync(rec: Targets, cache: Cache, o: int, p: int, x: np.ndarray, h: np.ndarray) -> None:
+    """Target ``o``'s share at cache position ``p``, and ``S_p``, at its position in ``x``."""
+    c0, c1 = block_position(h, x, o)
+    w = share(rec, o, cache.zx[p] - c0, cache.zy[p] - c1)
+    v = cache.s[p] - cache.u[o, p] + w
+    if v < CANCEL * cache.s[p]:
+        v = cache.c[p] + w
+        for r in range(cache.u.shape[0]):
+            if r != o:
+                v += cache.u[r, p]
+    cache.u[o, p] = w
+    cache.s[p] = v
+    cache.log_s[p] = np.log(v)
+
+
+@njit(inline="always")
+def _commit_exact(cache: Cache, t: int, exact: np.ndarray, a: int, b: int) -> None:
+    for j in range(a, b):
+        p = exact[j]
+        cache.u[t, p] = cache.new_u[p]
+        cache.s[p] = cache.new_s[p]
+        cache.log_s[p] = cache.new_log[p]
+
+
+@njit(inline="always")
+def _refresh(rec: Targets, cache: Cache, st: Strata, t: int, c0: float, c1: float) -> int:
+    """Bring target ``t``'s solo entries of the intensity cache to its position ``(c0, c1)``.
+    Returns the logarithms computed."""
+    u = cache.u
+    for r in range(st.lo[t], st.lo[t + 1]):
+        p = st.idx[r]
+        w = share(rec, t, cache.zx[p] - c0, cache.zy[p] - c1)
+        u[t, p] = w
+        v = cache.c[p]
+        for q in range(u.shape[0]):
+            v += u[q, p]
+        cache.s[p] = v
+        cache.log_s[p] = np.log(v)
+    return st.lo[t + 1] - st.lo[t]
+
+
+@njit(inline="always")
+def _sync_all(rec: Targets, cache: Cache, st: Strata, x: np.ndarray, h: np.ndarray,
+              tgen: np.ndarray, synced: np.ndarray) -> int:
+    """Refresh every target whose subsampled moves left its rows' cache entries behind.
+    Returns the logarithms computed."""
+    n = 0
+    for q in range(tgen.shape[0]):
+        if tgen[q] != synced[q]:
+            c0, c1 = block_position(h, x, q)
+            n += _refresh(rec, cache, st, q, c0, c1)
+            synced[q] = tgen[q]
+    return n
+
+
+@njit(inline="always")
+def _solo_term(rec: Targets, t: int, row: np.ndarray, p0: float, p1: float) -> float:
+    return np.log(row[RC] + share(rec, t, row[RZX] - p0, row[RZY] - p1))
+
+
+@njit(inline="always")
+def _subsample(rec: Targets, st: Strata, t: int, gen: int, c0: float, c1: float, n0: float,
+               n1: float, coef: np.ndarray, psi: float, rng_bound: float, ubuf: np.ndarray,
+               cursor: np.ndarray, rbuf: np.ndarray, rng) -> tuple[bool, int, int]:
+    """Adaptive subsampling of ``R_t`` (Algorithm 3): is ``mean_i r_i > psi``? Draws without
+    replacement in the segment's scheduled batches and stops at the first look whose empirical
+    Bernstein half-width separates the running mean from ``psi``, or when every row is drawn.
+    The proposal's terms go to ``st.prop`` in draw order. Returns the verdict, the rows drawn
+    and the logarithms computed."""
+    a = st.lo[t]
+    m = st.lo[t + 1] - a
+    s0 = st.sched_lo[t]
+    perm, rows, cur, stamp, prop = st.perm, st.rows, st.cur, st.stamp, st.prop
+    c_0, c_1, c_2, c_3, c_4 = coef[0], coef[1], coef[2], coef[3], coef[4]
+    s = 0
+    w = 0
+    mean = 0.0
+    m2 = 0.0
+    evaluations = 0
+    while True:
+        b = st.ends[s0 + w]
+        bsum = 0.0
+        for j in range(s, b):
+            if cursor[0] == ubuf.shape[0]:
+                ubuf[:] = rng.random(ubuf.shape[0])
+                cursor[0] = 0
+            jj = a + j + int(ubuf[cursor[0]] * (m - j))
+            cursor[0] += 1
+            r = perm[jj]
+            perm[jj] = perm[a + j]
+            perm[a + j] = r
+            row = rows[r]
+            lp = _solo_term(rec, t, row, n0, n1)
+            evaluations += 1
+            if stamp[r] == gen:
+                lc = cur[r]
+            else:
+                lc = _solo_term(rec, t, row, c0, c1)
+                evaluations += 1
+                cur[r] = lc
+                stamp[r] = gen
+            prop[a + j] = lp
+            res = lp - lc - (row[RG0] * c_0 + row[RG0 + 1] * c_1 + row[RG0 + 2] * c_2
+                             + row[RG0 + 3] * c_3 + row[RG0 + 4] * c_4)
+            rbuf[j] = res
+            bsum += res
+        mean, m2 = merge_batch(rbuf, s, b, bsum, mean, m2)
+        s = b
+        var = max(m2 / s, 0.0)
+        lg = st.logs[s0 + w]
+        half = math.sqrt(2.0 * var * lg / s) + 3.0 * rng_bound * lg / s
+        gap = mean - psi
+        if abs(gap) >= half + INFLUENCE or s == m:
+            return gap > 0.0, s, evaluations
+        w += 1
+
+
+@njit(inline="always")
+def _in_ball(pos: np.ndarray, ball: np.ndarray, t: int, q0: float, q1: float) -> bool:
+    return (q0 - pos[t, 0]) ** 2 + (q1 - pos[t, 1]) ** 2 <= ball[t] * ball[t]
+
+
+@njit(cache=True)
+def multi_subsampled_scan(
+    prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motion, chain: Chain,
+    rec: Targets, cfg: SubConfig, rng,
+) -> MultiSubsampledScan:
+    """Run the ``N = n_iter`` iterations of one scan for ``K`` targets with the surrogate screen
+    and subsampled second stages (module docstring).
+
+    Parameters
+    ----------
+    prev, zx, zy, motion, chain, rec, rng :
+        as :func:`smcmc.kernels.multitarget.multi_standard_scan`.
+    cfg : SubConfig
+
+    Returns
+    -------
+    MultiSubsampledScan
+    """
+    n_iter, n_burn, chol_prop, moves = chain.n_iter, chain.n_burn, chain.chol_prop, chain.moves
+    h = motion.h
+    k = prev.shape[1]
+    n_moves = moves.shape[0]
+    kept = np.empty((n_iter - n_burn, k, 4))
+    accepted = np.zeros(n_moves, dtype=np.int64)
+    screened = np.zeros(n_moves, dtype=np.int64)
+    walk = new_walk(k)
+    start = np.empty((k, 4))
+    pos = np.empty((k, 2))
+    for t in range(k):
+        m0, m1, _, _, _ = _predictive(prev, motion, t)
+        pos[t, 0], pos[t, 1] = m0, m1
+        start[t, 0], start[t, 1], start[t, 2], start[t, 3] = m0, m1, 0.0, 0.0
+    grid = scan_grid(rec, zx, zy)
+    cache, _ = start_cache(rec, zx, zy, grid, start, h)
+    evaluations = zx.shape[0]
+    evaluations += mode_search(rec, grid, cache, prev, motion, pos, MODE_TOL)
+    start_at(prev, motion, pos, rng, walk.xprev, walk.x)
+    g = np.zeros((k, 2))
+    hess = np.zeros((2 * k, 2 * k))
+    mass = np.zeros(k)
+    cells = np.empty(UNION_CELLS, dtype=np.int64)
+    for t in range(k):
+        evaluations += _expansion_block(rec, grid, cache, pos, t, cells, g, hess, True, mass)
+    guarded = np.zeros(k, dtype=np.int64)
+    if cfg.guard > 0.0:
+        for t in range(k):
+            if mass[t] < GUARD_MIN_TARGET:
+                guarded[t] = 1
+    active = guarded == 0
+    st = build_strata(rec, grid, cache, pos, hess, active, cfg)
+    exact_points = st.exact_lo[k]
+    sampled_points = st.lo[k]
+    # A target's generation counts its accepted moves; its cache entries were all last brought
+    # up to date at generation ``synced``, a point of its rows at ``seen`` (its last resync).
+    # The chain starts at the expansion point, whose entries the cache holds.
+    tgen = np.zeros(k, dtype=np.int64)
+    synced = np.zeros(k, dtype=np.int64)
+    seen = np.zeros(zx.shape[0], dtype=np.int64)
+    n_out = 0
+    for t in range(k):
+        q0, q1 = block_position(h, walk.x, t)
+        if not _in_ball(pos, st.ball, t, q0, q1):
+            n_out += 1
+    ubuf = np.empty(UNIFORM_BLOCK)
+    cursor = np.zeros(1, dtype=np.int64)
+    cursor[0] = UNIFORM_BLOCK
+    rbuf = np.empty(max(sampled_points, 1))
+    coef = np.zeros(5)
+    passed_t = np.zeros(k, dtype=np.int64)
+    accepted_t = np.zeros(k, dtype=np.int64)
+    n_guarded = 0
+    for t in range(k):
+        n_guarded += guarded[t] > 0
+    half = n_burn // 2
+    d = np.zeros(2 * k)
+    dn = np.zeros(2 * k)
+    _deviations(walk.x, h, pos, d)
+    gen = 0
+    corrected = 0
+    screen_accepted = 0
+    subsampled = 0
+    drawn = 0
+    refreshes = 0
+    disagreements = 0
+    for it in range(n_iter):
+        if it == half and cfg.guard > 0.0 and half > 0:
+            for t in range(k):
+                if guarded[t] == 0 and passed_t[t] > 0 and accepted_t[t] < cfg.guard * passed_t[t]:
+                    guarded[t] = 2
+                    n_guarded += 1
+        for mv in range(n_moves):
+            kind, t = moves[mv, 0], moves[mv, 1]
+            threshold = propose_move(kind, t, prev, motion, chol_prop, walk, rng)
+            screen = not (n_guarded > 0 if is_all_block(kind) else guarded[t] > 0)
+            approx = 0.0
+            log_u2 = 0.0
+            if screen:
+                for b in range(k):
+                    if is_all_block(kind) or b == t:
+                        q0, q1 = block_position(h, walk.xs, b)
+                        dn[2 * b], dn[2 * b + 1] = q0 - pos[b, 0], q1 - pos[b, 1]
+                    else:
+                        dn[2 * b], dn[2 * b + 1] = d[2 * b], d[2 * b + 1]
+                approx = _surrogate_change(kind, t, g, hess, d, dn)
+                if not approx > threshold:
+                    continue
+                screened[mv] += 1
+                log_u2 = np.log(rng.random())
+            sub = False
+            if screen and not is_all_block(kind) and n_out == 0:
+                n0, n1 = block_position(h, walk.xs, t)
+                sub = _in_ball(pos, st.ball, t, n0, n1) and math.isfinite(st.ball[t])
+            if sub:
+                c0, c1 = block_position(h, walk.x, t)
+                n0, n1 = block_position(h, walk.xs, t)
+                e0, e1 = pos[t, 0], pos[t, 1]
+                ea, eb = st.exact_lo[t], st.exact_lo[t + 1]
+                exact_sum = _exact_part(rec, cache, st, t, n0, n1, walk.x, h, tgen, synced,
+                                        seen)
+                move_coefficients(2, c0, c1, n0, n1, e0, e1, coef)
+                sub_proxy = 0.0
+                for c in range(5):
+                    sub_proxy += st.sums[t, c] * coef[c]
+                fixed = exact_sum - approx + sub_proxy
+                n_sub = st.lo[t + 1] - st.lo[t]
+                evaluations += eb - ea
+                corrected += eb - ea
+                subsampled += 1
+                if n_sub == 0:
+                    ok = fixed > log_u2
+                    s_drawn = 0
+                else:
+                    bound = residual_range(2, st.bound[t], c0, c1, n0, n1, e0, e1)
+                    ok, s_drawn, ev = _subsample(
+                        rec, st, t, tgen[t], c0, c1, n0, n1, coef, (log_u2 - fixed) / n_sub,
+                        bound, ubuf, cursor, rbuf, rng,
+                    )
+                    evaluations += ev
+                    corrected += s_drawn
+                    drawn += s_drawn
+                if cfg.audit:
+                    _sync_all(rec, cache, st, walk.x, h, tgen, synced)
+                    full, _, _ = one_target_ratio(rec, grid, cache, t, c0, c1, n0, n1)
+                    if (full - approx > log_u2) != ok:
+                        disagreements += 1
+                    # The exact ratio rewrote the scratch with the same values at E_t: the
+                    # stratum's entries are recomputed all the same, in case it did not.
+                    _exact_part(rec, cache, st, t, n0, n1, walk.x, h, tgen, synced, seen)
+                if it < half:
+                    passed_t[t] += 1
+                    accepted_t[t] += ok
+                if ok:
+                    screen_accepted += 1
+                    _commit_exact(cache, t, st.exact, ea, eb)
+                    tgen[t] += 1
+                    a = st.lo[t]
+                    for j in range(s_drawn):
+                        r = st.perm[a + j]
+                        st.cur[r] = st.prop[a + j]
+                        st.stamp[r] = tgen[t]
+                    if n_sub == 0:
+                        synced[t] = tgen[t]  # no rows: every entry of t is committed
+                    accept_move(kind, t, walk)
+                    for b in range(2 * k):
+                        d[b] = dn[b]
+                    accepted[mv] += 1
+                continue
+            # The exact indexed ratio: its cache entries must be current.
+            n_sync = _sync_all(rec, cache, st, walk.x, h, tgen, synced)
+            evaluations += n_sync
+            refreshes += n_sync > 0
+            gen += 1
+            ratio, n, visited = move_ratio(rec, grid, cache, kind, t, walk, h, gen)
+            evaluations += visited
+            corrected += visited
+            ok = ratio - approx > log_u2 if screen else ratio > threshold
+            if screen and it < half and not is_all_block(kind):
+                passed_t[t] += 1
+                accepted_t[t] += ok
+            if ok:
+                if screen:
+                    screen_accepted += 1
+                commit_move(grid, cache, kind, t, n)
+                accept_move(kind, t, walk)
+                _deviations(walk.x, h, pos, d)
+                accepted[mv] += 1
+                for q in range(k):
+                    if is_all_block(kind) or q == t:
+                        tgen[q] += 1
+                        synced[q] = tgen[q]
+            else:
+                continue
+            n_out = 0
+            for q in range(k):
+                q0, q1 = block_position(h, walk.x, q)
+                if not _in_ball(pos, st.ball, q, q0, q1):
+                    n_out += 1
+        if it >= n_burn:
+            keep(kept, it - n_burn, walk.x)
+    return MultiSubsampledScan(kept, accepted, screened, evaluations, corrected, screen_accepted,
+                               guarded, subsampled, drawn, exact_points, sampled_points,
+                               refreshes, disagreements)
