@@ -5,6 +5,9 @@ Public API::
     import smcmc
     scenario = smcmc.simulate(smcmc.ScenarioConfig(), seed=1)
     result = smcmc.track(scenario, method="standard", seed=2)
+
+    tracker = smcmc.Tracker(scenario.model, scenario.prior_mean, scenario.prior_cov, seed=2)
+    update = tracker.update(scenario.scans[0])   # one scan at a time
 """
 
 from smcmc.filters import methods
@@ -13,15 +16,18 @@ from smcmc.metrics import lost_track, nees, position_coverage, position_rmse, su
 from smcmc.models import ConstantVelocity, PoissonClutterLikelihood, TrackingModel
 from smcmc.result import TrackResult
 from smcmc.scenario import Scenario, ScenarioConfig, simulate
+from smcmc.streaming import ScanUpdate, Tracker
 from smcmc.tracking import track
 
 __all__ = [
     "ConstantVelocity",
     "PoissonClutterLikelihood",
     "ScanData",
+    "ScanUpdate",
     "Scenario",
     "ScenarioConfig",
     "TrackResult",
+    "Tracker",
     "TrackingModel",
     "load_scenario",
     "lost_track",

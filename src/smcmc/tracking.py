@@ -90,24 +90,8 @@ def track(
     _check_truth_targets(scenario, model, truth)
     problem = make_problem(scenario, scans, model, prior_mean, prior_cov, truth, times)
     spec = registry.method(method)
-    if method not in MULTI_TARGET_METHODS:
-        allowed = ", ".join(sorted(MULTI_TARGET_METHODS))
-        if problem.n_targets > 1:
-            raise ValueError(
-                f"method {method!r} tracks one target; with K targets use one of: {allowed} "
-                f"(the model has K = {problem.n_targets})"
-            )
-        if isinstance(problem.model.measurement, MultiTargetLikelihood):
-            # One target as a superposition model: these methods' kernels take the one-target
-            # measurement models only.
-            raise ValueError(
-                f"method {method!r} takes the one-target measurement models; a "
-                f"MultiTargetLikelihood (here of one target) needs one of: {allowed}"
-            )
-    n_iter = v.positive_int("n_iter", n_iter)
-    n_burn = v.nonnegative_int("n_burn", n_burn)
-    if n_burn >= n_iter:
-        raise ValueError(f"n_burn must be < n_iter ({n_iter}), got {n_burn}")
+    check_method_targets(method, problem.model)
+    n_iter, n_burn = check_iterations(n_iter, n_burn)
     opts = registry.resolve_options(method, dict(options), problem)
     # Sizes against the memory they imply (smcmc.limits), before anything is allocated.
     limits.check_track(problem.n_points, method, n_iter, int(n_burn), opts,
@@ -143,6 +127,36 @@ def track(
         diagnostics=diagnostics,
         options=opts,
     )
+
+
+def check_method_targets(method: str, model: TrackingModel) -> None:
+    """Only the methods of :data:`MULTI_TARGET_METHODS` take ``K > 1`` targets, or a
+    :class:`~smcmc.multitarget.MultiTargetLikelihood` at all; ``ValueError`` otherwise."""
+    if method in MULTI_TARGET_METHODS:
+        return
+    allowed = ", ".join(sorted(MULTI_TARGET_METHODS))
+    k = n_targets_of(model)
+    if k > 1:
+        raise ValueError(
+            f"method {method!r} tracks one target; with K targets use one of: {allowed} "
+            f"(the model has K = {k})"
+        )
+    if isinstance(model.measurement, MultiTargetLikelihood):
+        # One target as a superposition model: these methods' kernels take the one-target
+        # measurement models only.
+        raise ValueError(
+            f"method {method!r} takes the one-target measurement models; a "
+            f"MultiTargetLikelihood (here of one target) needs one of: {allowed}"
+        )
+
+
+def check_iterations(n_iter: Any, n_burn: Any) -> tuple[int, int]:
+    """``n_iter`` and ``n_burn`` as ints, ``0 <= n_burn < n_iter``; ``ValueError`` otherwise."""
+    n_iter = v.positive_int("n_iter", n_iter)
+    n_burn = v.nonnegative_int("n_burn", n_burn)
+    if n_burn >= n_iter:
+        raise ValueError(f"n_burn must be < n_iter ({n_iter}), got {n_burn}")
+    return n_iter, int(n_burn)
 
 
 def _check_truth_targets(scenario, model, truth) -> None:

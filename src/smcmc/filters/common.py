@@ -1,10 +1,12 @@
-"""Pieces shared by the MCMC runners: the outer loop of Algorithm 1, sample moments,
-acceptance rates, subsample and audit summaries, and the refinement proposal's option."""
+"""Pieces shared by the runners: the per-scan step every method implements (:class:`Stepper`)
+and the outer loop over a problem (:func:`run_steps`), the MCMC methods' step
+(:class:`ChainStepper`), sample moments, acceptance rates, subsample and audit summaries, and
+the refinement proposal's option."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -12,7 +14,7 @@ from smcmc import seeds
 from smcmc.kernels.moves import Chain, default_moves
 from smcmc.models import STATE_DIM
 from smcmc.options import Option
-from smcmc.problem import Problem, initial_particles, target_blocks
+from smcmc.problem import Problem, _motion_matrices, initial_particles, target_blocks
 
 #: Default refinement random-walk covariance, ``Sigma_q = 0.01 I`` (paper, Section "Parameters").
 DEFAULT_PROPOSAL_VAR = 0.01
@@ -37,34 +39,125 @@ def _sample_moments(kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return kept.mean(axis=0), np.cov(kept, rowvar=False)
 
 
-def _chain(problem: Problem, base, n_keep: int, scan: Callable, tick) -> tuple:
-    """The outer loop of Algorithm 1, shared by the MCMC runners.
+class ScanInput(NamedTuple):
+    """What one scan's step is given: the scan's points as two contiguous columns, the
+    measurement model's kernel record of the scan (:mod:`smcmc.kernels.measurement`, built
+    outside the timed part) and the interval ``T_s`` before it."""
 
-    ``scan(k, prev, motion, rng)`` runs scan ``k`` from the particles ``prev`` (the kernels'
-    layout, ``(n, K, 4)``) with the interval's :class:`~smcmc.kernels.moves.Motion` and returns
-    a kernel's result record (a NamedTuple with a ``kept`` field); the kept samples become the
-    next scan's particles. The public ones are ``(n, 4)`` for one target (a view of the
-    kernels' ``(n, 1, 4)``) and ``(n, K, 4)`` for ``K``. Returns the particles, the estimates,
-    the covariances (per target for ``K``) and a dict of every other field stacked over the
-    scans (``(T, ...)`` arrays), by field name.
+    zx: np.ndarray
+    zy: np.ndarray
+    record: Any
+    dt: float
+
+
+class StepOut(NamedTuple):
+    """What one scan's step returns beside the next state: the posterior mean and covariance
+    (per target for ``K``), the kept samples in the public layout (``(n, 4)`` or
+    ``(n, K, 4)``; ``None`` for the Gaussian filters) and the method's per-scan counters (the
+    kernel's result record, or a record of the method's own), which the summariser stacks."""
+
+    mean: np.ndarray
+    cov: np.ndarray
+    samples: np.ndarray | None
+    counters: Any
+
+
+class Stepper:
+    """One method's filter, scan by scan.
+
+    A method registers a factory ``make(setup, n_iter, n_burn, opts) -> Stepper``
+    (:func:`smcmc.filters.register`); ``setup`` holds ``model``, ``prior_mean``, ``prior_cov``
+    and ``n_targets`` (a :class:`~smcmc.problem.Problem` does). :func:`run_steps` is the outer
+    loop over a whole problem (what :func:`smcmc.track` runs) and
+    :class:`smcmc.streaming.Tracker` calls :meth:`step` one scan at a time: both give the same
+    numbers, since a scan's randomness is its own stream ``seeds.generator(base, SCAN, k)``.
+
+    The state between scans is a dict of float64 arrays (the particles, or a Gaussian's mean
+    and covariance), which a checkpoint stores as it is.
     """
-    t = problem.n_steps
-    blocks = () if problem.prior_mean.ndim == 1 else (problem.n_targets,)
-    particles = np.empty((t, n_keep, *blocks, STATE_DIM))
-    est = np.empty((t, *blocks, STATE_DIM))
-    covs = np.empty((t, *blocks, STATE_DIM, STATE_DIM))
+
+    def initial(self, base: np.random.SeedSequence) -> dict[str, np.ndarray]:
+        """The state before the first scan (drawn from the prior on the ``INIT`` stream)."""
+        raise NotImplementedError
+
+    def step(
+        self, state: dict[str, np.ndarray], scan: ScanInput, rng: np.random.Generator
+    ) -> tuple[dict[str, np.ndarray], StepOut]:
+        """Filter one scan from ``state``: the next state and the scan's output."""
+        raise NotImplementedError
+
+    def summarise(self, outs: Sequence[StepOut], n_points: np.ndarray) -> dict:
+        """The runner's result dict (as :func:`smcmc.track` reads it) from every scan's
+        output, in order; ``n_points`` holds ``M_k``."""
+        raise NotImplementedError
+
+    def scan_diagnostics(self, out: StepOut, m: int) -> dict[str, Any]:
+        """One scan's diagnostics: ``evaluations`` and, where the method has them,
+        ``acceptance`` and ``subsample_fraction`` (``D`` of this scan, ``M_k = m``)."""
+        raise NotImplementedError
+
+    def particles(self, state: dict[str, np.ndarray]) -> np.ndarray | None:
+        """The state's particles in the public layout, or ``None`` (Gaussian filters)."""
+        return None
+
+
+def run_steps(stepper: Stepper, problem: Problem, base, tick) -> dict:
+    """The outer loop of Algorithm 1 (and of every other method): ``stepper`` over every scan
+    of ``problem``, each scan with its own seed stream; ``tick(k + 1)`` after scan ``k``."""
+    state = stepper.initial(base)
     outs = []
-    prev = target_blocks(initial_particles(problem, base, n_keep))
-    for k in range(t):
-        res = scan(k, prev, problem.motion_matrices(k), seeds.generator(base, seeds.SCAN, k))
-        prev = res.kept
-        particles[k] = kept = prev.reshape(n_keep, *blocks, STATE_DIM)
-        est[k], covs[k] = _sample_moments(kept)
-        outs.append(res)
+    for k in range(problem.n_steps):
+        scan = ScanInput(problem.zx[k], problem.zy[k], problem.records[k], float(problem.dts[k]))
+        state, out = stepper.step(state, scan, seeds.generator(base, seeds.SCAN, k))
+        outs.append(out)
         tick(k + 1)
-    names = [f for f in outs[0]._fields if f != "kept"]
-    counters = {f: np.stack([np.asarray(getattr(o, f)) for o in outs]) for f in names}
-    return particles, est, covs, counters
+    return stepper.summarise(outs, problem.n_points)
+
+
+class ChainStepper(Stepper):
+    """The MCMC methods' step: ``kernel(prev, scan, motion, rng)`` runs one scan from the
+    particles ``prev`` (the kernels' layout, ``(n, K, 4)``) with the interval's
+    :class:`~smcmc.kernels.moves.Motion` and returns a kernel's result record (a NamedTuple
+    with a ``kept`` field); the kept samples become the next scan's particles. The public ones
+    are ``(n, 4)`` for one target (a view of the kernels' ``(n, 1, 4)``) and ``(n, K, 4)`` for
+    ``K``. Subclasses summarise (:meth:`chain_outputs` stacks the scans)."""
+
+    def __init__(self, setup, n_iter: int, n_burn: int, kernel: Callable) -> None:
+        self.setup = setup
+        self.model = setup.model
+        self.n_iter, self.n_burn = n_iter, n_burn
+        self.n_keep = n_iter - n_burn
+        self.blocks = () if setup.prior_mean.ndim == 1 else (setup.n_targets,)
+        self.kernel = kernel
+
+    def initial(self, base) -> dict[str, np.ndarray]:
+        return {"particles": target_blocks(initial_particles(self.setup, base, self.n_keep))}
+
+    def step(self, state, scan, rng):
+        motion = _motion_matrices(self.model, scan.dt)
+        res = self.kernel(state["particles"], scan, motion, rng)
+        kept = res.kept.reshape(self.n_keep, *self.blocks, STATE_DIM)
+        mean, cov = _sample_moments(kept)
+        return {"particles": res.kept}, StepOut(mean, cov, kept, res)
+
+    def particles(self, state):
+        return state["particles"].reshape(self.n_keep, *self.blocks, STATE_DIM)
+
+    @staticmethod
+    def chain_outputs(outs: Sequence[StepOut]) -> tuple:
+        """The particles ``(T, n, ...)``, the estimates, the covariances (per target for
+        ``K``) and a dict of every other field of the kernels' records stacked over the scans
+        (``(T, ...)`` arrays), by field name."""
+        particles = np.stack([o.samples for o in outs])
+        est = np.stack([o.mean for o in outs])
+        covs = np.stack([o.cov for o in outs])
+        return particles, est, covs, stack_counters([o.counters for o in outs])
+
+
+def stack_counters(records: Sequence) -> dict[str, np.ndarray]:
+    """Every field but ``kept`` of the kernels' per-scan records, stacked: ``(T, ...)``."""
+    names = [f for f in records[0]._fields if f != "kept"]
+    return {f: np.stack([np.asarray(getattr(o, f)) for o in records]) for f in names}
 
 
 def chain_settings(n_iter: int, n_burn: int, opts: dict, moves: np.ndarray | None = None) -> Chain:

@@ -7,11 +7,10 @@ from __future__ import annotations
 import dataclasses
 
 from smcmc.filters.common import PROPOSAL_COV
-from smcmc.filters.multitarget import INDEX, MOVES, is_multi, run_multi
+from smcmc.filters.multitarget import INDEX, MOVES, MultiStepper, is_multi
 from smcmc.filters.registry import register
-from smcmc.filters.screened import GUARD, KAPPA, NEWTON, ORDER, RHO, SETTLE, _run_screened
+from smcmc.filters.screened import GUARD, KAPPA, NEWTON, ORDER, RHO, SETTLE, screened_stepper
 from smcmc.kernels.screened import ScreenConfig
-from smcmc.problem import Problem
 
 #: With one target the screen's own exactly summed stratum and far-point shortcut serve the
 #: correction; the index applies to the multi-target kernel.
@@ -23,12 +22,12 @@ MULTI_INDEX = dataclasses.replace(INDEX, help="with several targets: " + INDEX.h
     summary="exact delayed acceptance: the fast variant's screen, the correction on all points "
     "(several targets: per-target screen, correction on the indexed points)",
 )
-def _run_delayed(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
-    if is_multi(problem):
-        return run_multi(problem, base, n_iter, n_burn, opts, tick, delayed=True)
+def _delayed(setup, n_iter: int, n_burn: int, opts: dict):
+    if is_multi(setup):
+        return MultiStepper(setup, n_iter, n_burn, opts, delayed=True)
     cfg = ScreenConfig(
         order=opts["order"], delayed=True, subsample=False, delta=0.5, gamma=2.0, p=2.0,
         first_batch=1, newton=opts["newton"], kappa=opts["kappa"], rho=opts["rho"],
         settle=opts["settle"], strata=False, cache=False, audit=False, guard=opts["guard"],
     )
-    return _run_screened(problem, base, n_iter, n_burn, opts, cfg, tick)
+    return screened_stepper(setup, n_iter, n_burn, opts, cfg)

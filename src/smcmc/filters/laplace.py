@@ -20,11 +20,11 @@ degenerate filter that ignores where the points are (kept as a control).
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
+from typing import NamedTuple
 
 import numpy as np
 
+from smcmc.filters.common import StepOut, Stepper
 from smcmc.filters.registry import register
 from smcmc.kernels.laplace import (
     BIMODAL_GAP,
@@ -36,7 +36,6 @@ from smcmc.kernels.laplace import (
 )
 from smcmc.models import STATE_DIM
 from smcmc.options import Option
-from smcmc.problem import Problem
 
 #: ``newton`` of ``method="laplace"``: as many ascent steps as the fast sampler's mode search;
 #: a scan typically stops after 3-6.
@@ -50,58 +49,85 @@ NEWTON = Option(
 LAPLACE_DEFAULTS = {"newton": NEWTON.default}
 
 
+class LaplaceScanRecord(NamedTuple):
+    """What the summary keeps of one scan of the Laplace filter."""
+
+    passes: int
+    updated: bool
+    gap: float
+    target: float
+
+
+class LaplaceStepper(Stepper):
+    """One scan of the iterated Gaussian filter (:func:`smcmc.kernels.laplace.laplace_scan`).
+
+    Deterministic: the seed, ``n_iter`` and ``n_burn`` are not used. ``evaluations`` counts
+    ``passes x M_k`` (every term of every pass is computed)."""
+
+    def __init__(self, setup, newton: int) -> None:
+        self.setup, self.model, self.newton = setup, setup.model, newton
+
+    def initial(self, base) -> dict[str, np.ndarray]:
+        return {
+            "mean": np.array(self.setup.prior_mean, dtype=np.float64),
+            "cov": np.array(self.setup.prior_cov, dtype=np.float64),
+        }
+
+    def step(self, state, scan, rng):
+        motion = self.model.motion
+        a = motion.transition_matrix(scan.dt)
+        q = motion.noise_covariance(scan.dt)
+        res = laplace_scan(
+            state["mean"], state["cov"], a, q, scan.zx, scan.zy, scan.record, self.newton,
+            LAPLACE_TOL,
+        )
+        info = res.info
+        rec = LaplaceScanRecord(
+            res.passes, info[INFO_UPDATED] > 0.0, info[INFO_GAP], info[INFO_TARGET]
+        )
+        return {"mean": res.mean, "cov": res.cov}, StepOut(res.mean, res.cov, None, rec)
+
+    def summarise(self, outs, n_points) -> dict:
+        t = len(outs)
+        est = np.empty((t, STATE_DIM))
+        covs = np.empty((t, STATE_DIM, STATE_DIM))
+        passes = np.zeros(t, dtype=np.int64)
+        gaps = np.empty(t)
+        target = np.empty(t)
+        updated = np.zeros(t, dtype=bool)
+        for k, o in enumerate(outs):
+            est[k], covs[k] = o.mean, o.cov
+            r = o.counters
+            passes[k], updated[k], gaps[k], target[k] = r.passes, r.updated, r.gap, r.target
+        nonempty = n_points > 0
+        return {
+            "estimates": est,
+            "covariances": covs,
+            "particles": None,
+            "evaluations": int(np.dot(passes, n_points)),
+            "diagnostics": {
+                "passes": int(passes.sum()),
+                "mean_passes": float(passes[nonempty].mean()) if nonempty.any() else 0.0,
+                "passes_per_scan": passes,
+                # Non-empty scans whose curvature was not positive definite: they kept the
+                # prediction, which an empty scan does by design.
+                "kept_prediction": int(np.count_nonzero(nonempty & ~updated)),
+                "bimodal_scans": int(np.count_nonzero(gaps[nonempty] < BIMODAL_GAP)),
+                "gap": gaps,
+                "expected_target_points": target,
+            },
+        }
+
+    def scan_diagnostics(self, out, m: int) -> dict:
+        passes = int(out.counters.passes)
+        return {"evaluations": passes * int(m), "passes": passes}
+
+
 @register(
     "laplace", (NEWTON,),
     summary="iterated Gaussian (Laplace) filter: Newton steps to the mode, its curvature as "
     "the covariance",
 )
-def _run_laplace(
-    problem: Problem, base: np.random.SeedSequence, n_iter: int, n_burn: int, opts: dict,
-    tick: Callable[[int], None],
-) -> dict[str, Any]:
-    """Filter every scan with :func:`smcmc.kernels.laplace.laplace_scan`.
-
-    Deterministic: ``base``, ``n_iter`` and ``n_burn`` are not used. ``evaluations`` counts
-    ``passes x M_k`` (every term of every pass is computed).
-    """
-    t = problem.n_steps
-    est = np.empty((t, STATE_DIM))
-    covs = np.empty((t, STATE_DIM, STATE_DIM))
-    passes = np.zeros(t, dtype=np.int64)
-    gaps = np.empty(t)
-    target = np.empty(t)
-    updated = np.zeros(t, dtype=bool)
-    mean = np.array(problem.prior_mean, dtype=np.float64)
-    cov = np.array(problem.prior_cov, dtype=np.float64)
-    for k in range(t):
-        dt = float(problem.dts[k])
-        a = problem.model.motion.transition_matrix(dt)
-        q = problem.model.motion.noise_covariance(dt)
-        res = laplace_scan(
-            mean, cov, a, q, problem.zx[k], problem.zy[k], problem.records[k], opts["newton"],
-            LAPLACE_TOL,
-        )
-        mean, cov, passes[k], info = res.mean, res.cov, res.passes, res.info
-        est[k], covs[k] = mean, cov
-        updated[k] = info[INFO_UPDATED] > 0.0
-        gaps[k], target[k] = info[INFO_GAP], info[INFO_TARGET]
-        tick(k + 1)
-    n_points = problem.n_points
-    nonempty = n_points > 0
-    return {
-        "estimates": est,
-        "covariances": covs,
-        "particles": None,
-        "evaluations": int(np.dot(passes, n_points)),
-        "diagnostics": {
-            "passes": int(passes.sum()),
-            "mean_passes": float(passes[nonempty].mean()) if nonempty.any() else 0.0,
-            "passes_per_scan": passes,
-            # Non-empty scans whose curvature was not positive definite: they kept the
-            # prediction, which an empty scan does by design.
-            "kept_prediction": int(np.count_nonzero(nonempty & ~updated)),
-            "bimodal_scans": int(np.count_nonzero(gaps[nonempty] < BIMODAL_GAP)),
-            "gap": gaps,
-            "expected_target_points": target,
-        },
-    }
+def _laplace(setup, n_iter: int, n_burn: int, opts: dict) -> LaplaceStepper:
+    """Filter every scan with :func:`smcmc.kernels.laplace.laplace_scan`."""
+    return LaplaceStepper(setup, opts["newton"])

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from smcmc.filters.common import _chain, chain_settings
+from smcmc.filters.common import ChainStepper, chain_settings
 from smcmc.kernels.multidelayed import multi_delayed_scan
 from smcmc.kernels.multitarget import (
     MIXES,
@@ -17,7 +17,6 @@ from smcmc.kernels.multitarget import (
 )
 from smcmc.multitarget import targets_record
 from smcmc.options import Option
-from smcmc.problem import Problem
 
 INDEX = Option(
     "index", "bool", True,
@@ -36,50 +35,75 @@ MOVES = Option(
 )
 
 
-def run_multi(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick,
-              delayed: bool) -> dict:
-    """The standard sampler (``delayed=False``) or exact delayed acceptance on the multi-target
-    kernels; options ``proposal_cov``, ``index``, ``moves``."""
-    moves = target_moves(problem.n_targets, opts["moves"])
-    chain = chain_settings(n_iter, n_burn, opts, moves)
-    meas = problem.model.measurement
+class MultiStepper(ChainStepper):
+    """The standard sampler (``delayed=False``) or exact delayed acceptance on the
+    multi-target kernels; options ``proposal_cov``, ``index``, ``moves``. A scan's
+    :class:`~smcmc.kernels.targets.Targets` record (the index's cut-offs depend on the scan) is
+    built in the step."""
 
-    def scan(k, prev, motion, rng):
-        zx, zy = problem.zx[k], problem.zy[k]
-        rec = targets_record(meas, zx, zy, opts["index"])
-        if delayed:
-            return multi_delayed_scan(prev, zx, zy, motion, chain, rec, opts["guard"], rng)
-        return multi_standard_scan(prev, zx, zy, motion, chain, rec, rng)
+    def __init__(self, setup, n_iter: int, n_burn: int, opts: dict, delayed: bool) -> None:
+        moves = target_moves(setup.n_targets, opts["moves"])
+        chain = chain_settings(n_iter, n_burn, opts, moves)
+        meas = setup.model.measurement
+        index, guard = opts["index"], opts.get("guard")
 
-    particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)
-    out = {
-        "estimates": est,
-        "covariances": covs,
-        "particles": particles,
-        "evaluations": int(c["evaluations"].sum()),
-        "acceptance": acceptance_by_kind(c["accepted"], moves, n_iter),
-    }
-    if delayed:
-        # The paper's D: the exact ratios' terms per move over M_k, scans without points out.
-        m = problem.n_points
-        busy = m > 0
-        per_move = c["corrected"][busy] / (n_iter * len(moves) * m[busy])
-        out["subsample_fraction"] = float(per_move.mean()) if busy.any() else float("nan")
-        screened = c["screened"].sum()
-        guarded = c["guarded"]  # (T, K): 0, or why the target's screen was off
-        out["diagnostics"] = {
-            "screen_pass_fraction": float(screened / (n_iter * problem.n_steps * len(moves))),
-            "stage2_acceptance": float(c["screen_accepted"].sum() / max(screened, 1)),
-            "guard": {
-                "few_target_points": int(np.count_nonzero(guarded == 1)),
-                "second_stage_acceptance": int(np.count_nonzero(guarded == 2)),
-                "target_scans": int(guarded.size),
-            },
+        def kernel(prev, scan, motion, rng):
+            zx, zy = scan.zx, scan.zy
+            rec = targets_record(meas, zx, zy, index)
+            if delayed:
+                return multi_delayed_scan(prev, zx, zy, motion, chain, rec, guard, rng)
+            return multi_standard_scan(prev, zx, zy, motion, chain, rec, rng)
+
+        super().__init__(setup, n_iter, n_burn, kernel)
+        self.moves, self.delayed = moves, delayed
+
+    def summarise(self, outs, n_points) -> dict:
+        n_iter, moves = self.n_iter, self.moves
+        particles, est, covs, c = self.chain_outputs(outs)
+        out = {
+            "estimates": est,
+            "covariances": covs,
+            "particles": particles,
+            "evaluations": int(c["evaluations"].sum()),
+            "acceptance": acceptance_by_kind(c["accepted"], moves, n_iter),
         }
-    return out
+        if self.delayed:
+            # The paper's D: the exact ratios' terms per move over M_k, scans without points
+            # out.
+            m = n_points
+            busy = m > 0
+            per_move = c["corrected"][busy] / (n_iter * len(moves) * m[busy])
+            out["subsample_fraction"] = float(per_move.mean()) if busy.any() else float("nan")
+            screened = c["screened"].sum()
+            guarded = c["guarded"]  # (T, K): 0, or why the target's screen was off
+            out["diagnostics"] = {
+                "screen_pass_fraction": float(screened / (n_iter * len(outs) * len(moves))),
+                "stage2_acceptance": float(c["screen_accepted"].sum() / max(screened, 1)),
+                "guard": {
+                    "few_target_points": int(np.count_nonzero(guarded == 1)),
+                    "second_stage_acceptance": int(np.count_nonzero(guarded == 2)),
+                    "target_scans": int(guarded.size),
+                },
+            }
+        return out
+
+    def scan_diagnostics(self, out, m: int) -> dict:
+        res = out.counters
+        diag = {
+            "acceptance": acceptance_by_kind(
+                np.asarray(res.accepted)[None], self.moves, self.n_iter
+            ),
+            "evaluations": int(res.evaluations),
+        }
+        if self.delayed:
+            diag["subsample_fraction"] = (
+                float(res.corrected / (self.n_iter * len(self.moves) * m)) if m > 0
+                else float("nan")
+            )
+        return diag
 
 
-def is_multi(problem: Problem) -> bool:
-    """Whether the problem's model is a multi-target one (any ``K``)."""
+def is_multi(problem) -> bool:
+    """Whether the problem's (or setup's) model is a multi-target one (any ``K``)."""
     return hasattr(problem.model.measurement, "n_targets")
 

@@ -18,6 +18,8 @@ from smcmc.options import Option, resolve
 from smcmc.problem import Problem
 
 Runner = Callable[[Problem, np.random.SeedSequence, int, int, dict, Callable], dict]
+#: ``make(setup, n_iter, n_burn, options) -> Stepper`` (:class:`smcmc.filters.common.Stepper`).
+StepperFactory = Callable[[Any, int, int, dict], Any]
 
 
 @dataclass(frozen=True)
@@ -28,7 +30,9 @@ class Method:
     ----------
     name : str
     runner : callable
-        ``runner(problem, base_seed, n_iter, n_burn, options, tick) -> dict``.
+        ``runner(problem, base_seed, n_iter, n_burn, options, tick) -> dict``: the whole
+        problem (what :func:`smcmc.track` calls), :func:`~smcmc.filters.common.run_steps` over
+        the method's stepper.
     options : tuple of Option
         Every option it takes, in the order ``--help`` and the README list them.
     summary : str
@@ -37,6 +41,11 @@ class Method:
         For a method with variants: their names; the option named ``variant`` selects one.
     check : callable, optional
         ``check(options, problem)``: checks that need the problem (after the options').
+    stepper : callable, optional
+        ``stepper(setup, n_iter, n_burn, options) -> Stepper``: the method scan by scan
+        (:class:`~smcmc.filters.common.Stepper`), what :class:`smcmc.streaming.Tracker` runs;
+        ``setup`` has the ``model``, ``prior_mean``, ``prior_cov`` and ``n_targets`` of a
+        :class:`~smcmc.problem.Problem`.
     """
 
     name: str
@@ -45,6 +54,7 @@ class Method:
     summary: str = ""
     variants: tuple[str, ...] = ()
     check: Callable[[dict, Problem], None] | None = None
+    stepper: StepperFactory | None = None
 
     def resolve(self, given: dict[str, Any]) -> dict[str, Any]:
         """The options as used, defaults filled in; ``ValueError`` on a wrong one."""
@@ -63,16 +73,29 @@ def register(
     variants: Sequence[str] = (),
     check: Callable[[dict, Problem], None] | None = None,
 ):
-    """Register a method runner under ``name`` with the options it takes."""
+    """Register a method under ``name`` with the options it takes: the decorated function is
+    its stepper factory, ``make(setup, n_iter, n_burn, options) -> Stepper``
+    (:class:`~smcmc.filters.common.Stepper`); the method's runner is the outer loop over it."""
 
-    def deco(fn: Runner) -> Runner:
+    def deco(fn: StepperFactory) -> StepperFactory:
         names = [o.name for o in options]
         if len(set(names)) != len(names):
             raise ValueError(f"method {name!r} declares an option twice")
-        _METHODS[name] = Method(name, fn, tuple(options), summary, tuple(variants), check)
+        _METHODS[name] = Method(
+            name, _runner_of(fn), tuple(options), summary, tuple(variants), check, fn
+        )
         return fn
 
     return deco
+
+
+def _runner_of(make: StepperFactory) -> Runner:
+    from smcmc.filters.common import run_steps
+
+    def runner(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
+        return run_steps(make(problem, n_iter, n_burn, opts), problem, base, tick)
+
+    return runner
 
 
 def method(name: str) -> Method:

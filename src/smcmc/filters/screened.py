@@ -1,5 +1,5 @@
 """The screened sampler shared by ``method="subsampled"`` (``variant="fast"``) and
-``method="delayed"``: its runner and the options of its surrogate expansion
+``method="delayed"``: its stepper and the options of its surrogate expansion
 (:mod:`smcmc.kernels.screened`)."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 
 from smcmc.filters.common import (
+    ChainStepper,
     _acceptance,
     _audit_summary,
-    _chain,
     chain_settings,
     subsample_diagnostics,
 )
@@ -24,7 +24,6 @@ from smcmc.kernels.screened import (
 )
 from smcmc.metrics import subsample_fraction
 from smcmc.options import Option
-from smcmc.problem import Problem
 
 # The surrogate's options, as ``method="delayed"`` takes them; ``variant="fast"`` of
 # ``method="subsampled"`` takes the same (choices measured in benchmarks/RESULTS.md).
@@ -59,47 +58,67 @@ GUARD = Option(
 )
 
 
-def _run_screened(
-    problem: Problem, base, n_iter: int, n_burn: int, opts: dict, cfg: ScreenConfig, tick
-) -> dict:
-    meas = problem.model.measurement
+class ScreenedStepper(ChainStepper):
+    """The screened sampler's scans (:func:`smcmc.kernels.screened.screened_scan`) and their
+    summary."""
+
+    def __init__(self, setup, n_iter: int, n_burn: int, kernel, cfg: ScreenConfig) -> None:
+        super().__init__(setup, n_iter, n_burn, kernel)
+        self.cfg = cfg
+
+    def summarise(self, outs, n_points) -> dict:
+        n_iter, n_burn, cfg = self.n_iter, self.n_burn, self.cfg
+        particles, est, covs, c = self.chain_outputs(outs)
+        accepted, sizes, looks, passes = c["accepted"], c["sizes"], c["looks"], c["passes"]
+        evaluations, expansion_evaluations = c["evaluations"], c["expansion_evaluations"]
+        expansions, disagree, guard_state = c["expansions"], c["disagreements"], c["guard_state"]
+        window_passes, window_accepts = c["window_passes"], c["window_accepts"]
+        passes = passes.sum(axis=0)
+        decisions = float(n_iter * len(outs))
+        diagnostics: dict[str, Any] = {
+            "expansion_evaluations": int(expansion_evaluations.sum()),
+            "expansions": int(expansions.sum()),
+            "screen_pass": {
+                "joint": float(passes[0] / decisions), "refine": float(passes[1] / decisions)
+            },
+            "guard": _guard_summary(guard_state, window_passes, window_accepts),
+            "guard_state": guard_state,
+        }
+        if cfg.subsample:
+            diagnostics.update(subsample_diagnostics(sizes, looks, n_points, n_burn))
+            diagnostics["sample_sizes"] = sizes
+            diagnostics["looks"] = looks
+        if cfg.audit:
+            diagnostics["audit"] = _audit_summary(disagree.sum(axis=0), int(passes.sum()))
+        return {
+            "estimates": est, "covariances": covs, "particles": particles,
+            "evaluations": int(evaluations.sum() + expansion_evaluations.sum()),
+            "subsample_fraction": subsample_fraction(sizes, n_points),
+            "acceptance": _acceptance(accepted, n_iter),
+            "diagnostics": diagnostics,
+        }
+
+    def scan_diagnostics(self, out, m: int) -> dict:
+        res = out.counters
+        return {
+            "acceptance": _acceptance(np.asarray(res.accepted)[None], self.n_iter),
+            "subsample_fraction": subsample_fraction(np.asarray(res.sizes)[None], [m]),
+            "evaluations": int(res.evaluations) + int(res.expansion_evaluations),
+        }
+
+
+def screened_stepper(setup, n_iter: int, n_burn: int, opts: dict, cfg: ScreenConfig):
+    """The screened sampler with ``cfg`` (the fast variant's, or exact delayed acceptance's)."""
+    meas = setup.model.measurement
     bound = meas.third_derivative_bound if cfg.order == 2 else meas.hessian_bound
     chain = chain_settings(n_iter, n_burn, opts)
 
-    def scan(k, prev, motion, rng):
+    def kernel(prev, scan, motion, rng):
         return screened_scan(
-            prev, problem.zx[k], problem.zy[k], motion, chain, problem.records[k], bound, cfg, rng
+            prev, scan.zx, scan.zy, motion, chain, scan.record, bound, cfg, rng
         )
 
-    particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)
-    accepted, sizes, looks, passes = c["accepted"], c["sizes"], c["looks"], c["passes"]
-    evaluations, expansion_evaluations = c["evaluations"], c["expansion_evaluations"]
-    expansions, disagree, guard_state = c["expansions"], c["disagreements"], c["guard_state"]
-    window_passes, window_accepts = c["window_passes"], c["window_accepts"]
-    passes = passes.sum(axis=0)
-    decisions = float(n_iter * problem.n_steps)
-    diagnostics: dict[str, Any] = {
-        "expansion_evaluations": int(expansion_evaluations.sum()),
-        "expansions": int(expansions.sum()),
-        "screen_pass": {
-            "joint": float(passes[0] / decisions), "refine": float(passes[1] / decisions)
-        },
-        "guard": _guard_summary(guard_state, window_passes, window_accepts),
-        "guard_state": guard_state,
-    }
-    if cfg.subsample:
-        diagnostics.update(subsample_diagnostics(sizes, looks, problem.n_points, n_burn))
-        diagnostics["sample_sizes"] = sizes
-        diagnostics["looks"] = looks
-    if cfg.audit:
-        diagnostics["audit"] = _audit_summary(disagree.sum(axis=0), int(passes.sum()))
-    return {
-        "estimates": est, "covariances": covs, "particles": particles,
-        "evaluations": int(evaluations.sum() + expansion_evaluations.sum()),
-        "subsample_fraction": subsample_fraction(sizes, problem.n_points),
-        "acceptance": _acceptance(accepted, n_iter),
-        "diagnostics": diagnostics,
-    }
+    return ScreenedStepper(setup, n_iter, n_burn, kernel, cfg)
 
 
 def _guard_summary(state: np.ndarray, passes: np.ndarray, accepts: np.ndarray) -> dict:

@@ -4,12 +4,40 @@ the spatial index (option ``index``; :mod:`smcmc.filters.multitarget`)."""
 
 from __future__ import annotations
 
-from smcmc.filters.common import PROPOSAL_COV, _acceptance, _chain, chain_settings
-from smcmc.filters.multitarget import INDEX, MOVES, is_multi, run_multi
+import numpy as np
+
+from smcmc.filters.common import (
+    PROPOSAL_COV,
+    ChainStepper,
+    StepOut,
+    _acceptance,
+    chain_settings,
+)
+from smcmc.filters.multitarget import INDEX, MOVES, MultiStepper, is_multi
 from smcmc.filters.registry import register
 from smcmc.kernels.smcmc import standard_scan
 from smcmc.multitarget import indexable
-from smcmc.problem import Problem
+
+
+class StandardStepper(ChainStepper):
+    """Algorithm 1 on every point of a scan (one target)."""
+
+    def summarise(self, outs, n_points) -> dict:
+        particles, est, covs, c = self.chain_outputs(outs)
+        return {
+            "estimates": est,
+            "covariances": covs,
+            "particles": particles,
+            "evaluations": int(c["evaluations"].sum()),
+            "acceptance": _acceptance(c["accepted"], self.n_iter),
+        }
+
+    def scan_diagnostics(self, out: StepOut, m: int) -> dict:
+        res = out.counters
+        return {
+            "acceptance": _acceptance(np.asarray(res.accepted)[None], self.n_iter),
+            "evaluations": int(res.evaluations),
+        }
 
 
 @register(
@@ -17,23 +45,14 @@ from smcmc.problem import Problem
     summary="sequential MCMC on the full data (Algorithm 1), current terms cached; several "
     "targets; spatial index",
 )
-def _run_standard(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
-    if is_multi(problem) or (opts["index"] and indexable(problem.model.measurement)):
-        return run_multi(problem, base, n_iter, n_burn, opts, tick, delayed=False)
+def _standard(setup, n_iter: int, n_burn: int, opts: dict):
+    if is_multi(setup) or (opts["index"] and indexable(setup.model.measurement)):
+        return MultiStepper(setup, n_iter, n_burn, opts, delayed=False)
     # One target without the index, or a measurement model the index does not know (whose
     # formulas only the measurement interface reaches): Algorithm 1 on every point.
     chain = chain_settings(n_iter, n_burn, opts)
 
-    def scan(k, prev, motion, rng):
-        return standard_scan(
-            prev, problem.zx[k], problem.zy[k], motion, chain, problem.records[k], rng
-        )
+    def kernel(prev, scan, motion, rng):
+        return standard_scan(prev, scan.zx, scan.zy, motion, chain, scan.record, rng)
 
-    particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)
-    return {
-        "estimates": est,
-        "covariances": covs,
-        "particles": particles,
-        "evaluations": int(c["evaluations"].sum()),
-        "acceptance": _acceptance(c["accepted"], n_iter),
-    }
+    return StandardStepper(setup, n_iter, n_burn, kernel)

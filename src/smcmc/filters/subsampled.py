@@ -13,20 +13,19 @@ import numpy as np
 
 from smcmc.filters.common import (
     PROPOSAL_COV,
+    ChainStepper,
     _acceptance,
     _audit_summary,
-    _chain,
     chain_settings,
     subsample_diagnostics,
 )
 from smcmc.filters.registry import register
-from smcmc.filters.screened import GUARD, KAPPA, NEWTON, ORDER, RHO, SETTLE, _run_screened
+from smcmc.filters.screened import GUARD, KAPPA, NEWTON, ORDER, RHO, SETTLE, screened_stepper
 from smcmc.kernels.screened import ScreenConfig
 from smcmc.kernels.smcmc import PaperConfig, subsampled_scan
 from smcmc.kernels.subsample import BOUND_MODES
 from smcmc.metrics import subsample_fraction
 from smcmc.options import Option
-from smcmc.problem import Problem
 
 VARIANTS = ("fast", "paper")
 
@@ -98,25 +97,62 @@ OPTIONS: tuple[Option, ...] = (
 )
 
 
+class PaperStepper(ChainStepper):
+    """The paper's Algorithms 2 and 3 (:func:`smcmc.kernels.smcmc.subsampled_scan`)."""
+
+    def __init__(self, setup, n_iter: int, n_burn: int, kernel, audit: bool) -> None:
+        super().__init__(setup, n_iter, n_burn, kernel)
+        self.audit = audit
+
+    def summarise(self, outs, n_points) -> dict:
+        n_iter, n_burn = self.n_iter, self.n_burn
+        particles, est, covs, c = self.chain_outputs(outs)
+        accepted, sizes, looks = c["accepted"], c["sizes"], c["looks"]
+        evaluations = c["evaluations"]
+        gradient_evaluations, disagree = c["gradient_evaluations"], c["disagreements"]
+        diagnostics = subsample_diagnostics(sizes, looks, n_points, n_burn)
+        diagnostics["gradient_evaluations"] = int(gradient_evaluations.sum())
+        diagnostics["sample_sizes"] = sizes
+        diagnostics["looks"] = looks
+        if self.audit:
+            decisions = n_iter * int(np.count_nonzero(n_points))
+            diagnostics["audit"] = _audit_summary(disagree.sum(axis=0), 2 * decisions)
+        return {
+            "estimates": est, "covariances": covs, "particles": particles,
+            "evaluations": int(evaluations.sum()),
+            "subsample_fraction": subsample_fraction(sizes, n_points),
+            "acceptance": _acceptance(accepted, n_iter),
+            "diagnostics": diagnostics,
+        }
+
+    def scan_diagnostics(self, out, m: int) -> dict:
+        res = out.counters
+        return {
+            "acceptance": _acceptance(np.asarray(res.accepted)[None], self.n_iter),
+            "subsample_fraction": subsample_fraction(np.asarray(res.sizes)[None], [m]),
+            "evaluations": int(res.evaluations),
+        }
+
+
 @register(
     "subsampled", OPTIONS, variants=VARIANTS,
     summary="adaptive subsampling: `variant=\"fast\"` (surrogate screen, strata) or "
     "`\"paper\"` (Algorithms 2 and 3)",
 )
-def _run_subsampled(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
+def _subsampled(setup, n_iter: int, n_burn: int, opts: dict):
     if opts["variant"] == "paper":
-        return _run_paper(problem, base, n_iter, n_burn, opts, tick)
+        return _paper(setup, n_iter, n_burn, opts)
     cfg = ScreenConfig(
         order=opts["order"], delayed=opts["delayed"], subsample=True, delta=opts["delta"],
         gamma=opts["gamma"], p=opts["p"], first_batch=opts["first_batch"],
         newton=opts["newton"], kappa=opts["kappa"], rho=opts["rho"], settle=opts["settle"],
         strata=opts["strata"], cache=opts["cache"], audit=opts["audit"], guard=opts["guard"],
     )
-    return _run_screened(problem, base, n_iter, n_burn, opts, cfg, tick)
+    return screened_stepper(setup, n_iter, n_burn, opts, cfg)
 
 
-def _run_paper(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
-    meas = problem.model.measurement
+def _paper(setup, n_iter: int, n_burn: int, opts: dict) -> PaperStepper:
+    meas = setup.model.measurement
     lo, hi = meas.term_bounds
     span = hi - lo  # infinite without clutter: the data-free bound then never stops early
     chain = chain_settings(n_iter, n_burn, opts)
@@ -126,25 +162,7 @@ def _run_paper(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tic
         audit=opts["audit"],
     )
 
-    def scan(k, prev, motion, rng):
-        return subsampled_scan(
-            prev, problem.zx[k], problem.zy[k], motion, chain, problem.records[k], cfg, rng
-        )
+    def kernel(prev, scan, motion, rng):
+        return subsampled_scan(prev, scan.zx, scan.zy, motion, chain, scan.record, cfg, rng)
 
-    particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)
-    accepted, sizes, looks, evaluations = c["accepted"], c["sizes"], c["looks"], c["evaluations"]
-    gradient_evaluations, disagree = c["gradient_evaluations"], c["disagreements"]
-    diagnostics = subsample_diagnostics(sizes, looks, problem.n_points, n_burn)
-    diagnostics["gradient_evaluations"] = int(gradient_evaluations.sum())
-    diagnostics["sample_sizes"] = sizes
-    diagnostics["looks"] = looks
-    if opts["audit"]:
-        decisions = n_iter * int(np.count_nonzero(problem.n_points))
-        diagnostics["audit"] = _audit_summary(disagree.sum(axis=0), 2 * decisions)
-    return {
-        "estimates": est, "covariances": covs, "particles": particles,
-        "evaluations": int(evaluations.sum()),
-        "subsample_fraction": subsample_fraction(sizes, problem.n_points),
-        "acceptance": _acceptance(accepted, n_iter),
-        "diagnostics": diagnostics,
-    }
+    return PaperStepper(setup, n_iter, n_burn, kernel, opts["audit"])
