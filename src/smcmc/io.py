@@ -500,23 +500,7 @@ def save_scenario(path: str | Path, scenario: Scenario) -> None:
         )
     if multi:
         _check_target_shapes(scenario, meas.n_targets, f"scenario {str(path)!r}")
-        model = {
-            "dt": scenario.model.motion.dt,
-            "sigma_x": scenario.model.motion.sigma_x,
-            "lambda_targets": meas.lambda_targets.tolist(),
-            "lambda_clutter": meas.lambda_clutter,
-            "clutter_area": meas.clutter_area,
-            "meas_covs": meas.meas_covs.tolist(),
-        }
-    else:
-        model = {
-            "dt": scenario.model.motion.dt,
-            "sigma_x": scenario.model.motion.sigma_x,
-            "lambda_target": meas.lambda_target,
-            "lambda_clutter": meas.lambda_clutter,
-            "clutter_area": meas.clutter_area,
-            "meas_cov": meas.meas_cov.tolist(),
-        }
+    model = model_to_record(scenario.model)
     extra: dict[str, np.ndarray] = {
         "prior_mean": scenario.prior_mean,
         "prior_cov": scenario.prior_cov,
@@ -531,6 +515,39 @@ def save_scenario(path: str | Path, scenario: Scenario) -> None:
     table = _to_columns(scenario.scans, scenario.times)
     extra.update(_npz_extras(len(scenario.scans), scenario.times))
     atomic_write(path, lambda tmp: np.savez_compressed(tmp, **table, **extra))
+
+
+def model_to_record(model: TrackingModel) -> dict[str, Any]:
+    """The model record of a scenario archive (:data:`MODEL_FIELDS`, or
+    :data:`MULTI_MODEL_FIELDS` for a :class:`~smcmc.multitarget.MultiTargetLikelihood`), JSON
+    ready (floats written by ``repr`` read back exactly); :func:`model_from_record` is its
+    inverse. A clutter map is not part of it: a model with one gives the record of its map's
+    uniform equivalent (``lambda_clutter``, ``clutter_area``), and the map must be stored
+    apart (:meth:`~smcmc.clutter_map.ClutterMap.to_dict`)."""
+    meas = model.measurement
+    if isinstance(meas, MultiTargetLikelihood):
+        return {
+            "dt": model.motion.dt,
+            "sigma_x": model.motion.sigma_x,
+            "lambda_targets": meas.lambda_targets.tolist(),
+            "lambda_clutter": meas.lambda_clutter,
+            "clutter_area": meas.clutter_area,
+            "meas_covs": meas.meas_covs.tolist(),
+        }
+    return {
+        "dt": model.motion.dt,
+        "sigma_x": model.motion.sigma_x,
+        "lambda_target": meas.lambda_target,
+        "lambda_clutter": meas.lambda_clutter,
+        "clutter_area": meas.clutter_area,
+        "meas_cov": np.asarray(meas.meas_cov).tolist(),
+    }
+
+
+def model_from_record(record: Any, where: str) -> TrackingModel:
+    """The model of a record of :func:`model_to_record`, every field checked; ``ValueError``
+    naming ``where`` and the field otherwise."""
+    return _model_record(record, where)
 
 
 def _check_target_shapes(scenario: Scenario, k: int, where: str) -> None:
