@@ -176,6 +176,12 @@ def test_points_are_read_through_the_models_mapping():
     read = sm.detections_to_points(dets)
     np.testing.assert_array_equal(read, [[0.5, 2.0], [1.0, -4.0], [1.0, -3.0]])
     np.testing.assert_array_equal(sm.detections_to_points(list(dets)[::-1]), read)
+    # One scan, two models: each detection is read through its own.
+    mixed = dets | sm.points_to_detections([[7.0, 8.0]], START, sm.position_measurement_model(
+        np.eye(2)))
+    np.testing.assert_array_equal(sm.detections_to_points(mixed), [*read.tolist(), [7.0, 8.0]])
+    with pytest.raises(ValueError, match="not a stonesoup Detection"):
+        sm.detections_to_points([*dets, (1.0, 2.0)])
 
 
 def test_origins_make_true_detections_and_clutter():

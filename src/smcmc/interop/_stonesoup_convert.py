@@ -407,19 +407,22 @@ def detections_to_points(
     dets = list(detections)
     if not dets:
         return np.empty((0, 2))
-    for i, d in enumerate(dets):
-        if not isinstance(d, Detection):
-            raise ValueError(f"{name}: item {i} is a {type(d).__name__}, not a stonesoup Detection")
+    if not all(isinstance(d, Detection) for d in dets):
+        i, d = next((i, d) for i, d in enumerate(dets) if not isinstance(d, Detection))
+        raise ValueError(f"{name}: item {i} is a {type(d).__name__}, not a stonesoup Detection")
     models = [d.measurement_model for d in dets]
+    vecs = [d.state_vector for d in dets]
     first = models[0]
     if all(m is first for m in models):
-        groups = {id(first): (first, list(range(len(dets))))}
+        # The common case, one model for the whole scan: no index lists.
+        groups = [(first, None)]
     else:
-        groups = {}
+        by_model: dict[int, tuple] = {}
         for i, m in enumerate(models):
-            groups.setdefault(id(m), (m, []))[1].append(i)
+            by_model.setdefault(id(m), (m, []))[1].append(i)
+        groups = [(m, np.array(idx)) for m, idx in by_model.values()]
     pts = np.empty((len(dets), 2))
-    for model, idx in groups.values():
+    for model, idx in groups:
         if model is None:
             if measurement_model is None:
                 raise ValueError(
@@ -427,21 +430,33 @@ def detections_to_points(
                     "or pass measurement_model="
                 )
             model = measurement_model
-        rows = position_rows(model, f"{name}: a detection's measurement model")
-        vecs = [dets[i].state_vector for i in idx]
-        block = _stack_columns(vecs, [dets[i] for i in idx], name)
+        jx, jy = position_rows(model, f"{name}: a detection's measurement model")
+        if idx is None:
+            block = _stack_columns(vecs, dets, name)
+        else:
+            block = _stack_columns([vecs[i] for i in idx], [dets[i] for i in idx], name)
         if block.shape[0] != 2:
             raise ValueError(
                 f"{name}: a detection's state vector has {block.shape[0]} rows; its measurement "
                 "model measures 2 (the position [x, y])"
             )
-        pts[idx, 0] = block[rows[0]]
-        pts[idx, 1] = block[rows[1]]
+        rows = slice(None) if idx is None else idx
+        pts[rows, 0] = block[jx]
+        pts[rows, 1] = block[jy]
     if not np.all(np.isfinite(pts)):
         raise ValueError(f"{name}: a detection's state vector holds NaN or infinity")
     if sort:
-        pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
+        pts = _sorted_points(pts)
     return pts
+
+
+def _sorted_points(pts: np.ndarray) -> np.ndarray:
+    """``pts`` sorted by ``(x, y)``: by ``x`` alone (twice as fast as a two-key sort), and by
+    both keys only where two points share an ``x``."""
+    out = pts[np.argsort(pts[:, 0], kind="stable")]
+    if np.any(out[1:, 0] == out[:-1, 0]):
+        out = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
+    return out
 
 
 def _stack_columns(vecs: list, dets: list, name: str) -> np.ndarray:
