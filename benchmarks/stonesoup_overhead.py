@@ -10,7 +10,8 @@ tracked by :class:`~smcmc.interop.stonesoup.SMCMCTracker`. Per scan it times:
 - ``tracking``: the streaming tracker's ``update`` (the wall time around the call);
 - ``samples -> states``: the rest of ``SMCMCTracker.update_tracker`` (the kept samples mapped to
   Stone Soup's state order, one ``ParticleStateUpdate`` with its hypothesis and prediction per
-  target, appended to the track), i.e. its wall time less the two above;
+  target, appended to the track), i.e. its wall time less the two above, all three timed in
+  the same call;
 - for scale, what Stone Soup spends building the scan's ``Detection`` objects in the simulator.
 
 Usage::
@@ -34,6 +35,7 @@ from stonesoup.types.state import GaussianState
 
 import smcmc
 from smcmc.benchmark import machine
+from smcmc.interop import _stonesoup_tracker as _wrapper
 from smcmc.interop import stonesoup as sm
 
 LAMBDA_TARGET, LAMBDA_CLUTTER = 500.0, 2000.0
@@ -42,15 +44,16 @@ START = np.array([-10.0, 1.0, -10.0, 1.0])  # Stone Soup order [x, vx, y, vy]
 
 
 class _Timed:
-    """The streaming tracker with the wall time of each ``update`` recorded."""
+    """A callable (or the streaming tracker's ``update``) with the wall time of each call
+    recorded."""
 
     def __init__(self, inner):
         self.inner = inner
         self.seconds: list[float] = []
 
-    def update(self, points, **kwargs):
+    def __call__(self, *args, **kwargs):
         tick = time.perf_counter()
-        out = self.inner.update(points, **kwargs)
+        out = self.inner(*args, **kwargs)
         self.seconds.append(time.perf_counter() - tick)
         return out
 
@@ -91,27 +94,31 @@ def run(method: str, feed: list, seed: int) -> dict[str, float]:
     )
     prior = GaussianState(START - [START[1], 0, START[3], 0], np.diag([1.0, 0.1, 1.0, 0.1]))
     tracker = sm.SMCMCTracker(detector=feed, model=model, prior=prior, method=method, seed=seed)
-    timed = _Timed(tracker._smcmc)
-    tracker._smcmc = timed
-    total, convert, points = [], [], []
-    for when, dets in feed:
-        tick = time.perf_counter()
-        tracker.update_tracker(when, dets)
-        total.append(time.perf_counter() - tick)
-        tick = time.perf_counter()
-        pts = sm.detections_to_points(dets)
-        convert.append(time.perf_counter() - tick)
-        points.append(len(pts))
+    # Time the two calls inside update_tracker: the streaming tracker's update and the
+    # conversion of the detections (the wrapper's module-level name).
+    update = _Timed(tracker._smcmc.update)
+    tracker._smcmc.update = update
+    convert = _Timed(_wrapper.detections_to_points)
+    _wrapper.detections_to_points = convert
+    total, points = [], []
+    try:
+        for when, dets in feed:
+            tick = time.perf_counter()
+            tracker.update_tracker(when, dets)
+            total.append(time.perf_counter() - tick)
+            points.append(tracker.last_update.n_points)
+    finally:
+        _wrapper.detections_to_points = convert.inner
     keep = slice(2, None)
-    track = np.array(timed.seconds)[keep]
-    conv = np.array(convert)[keep]
-    states = np.array(total)[keep] - track - conv
+    track = np.array(update.seconds)[keep]
+    conv = np.array(convert.seconds)[keep]
+    rest = np.array(total)[keep] - track - conv
     return {
         "points": float(np.mean(points)),
         "tracking": float(np.median(track)),
         "convert": float(np.median(conv)),
-        "states": float(np.median(states)),
-        "overhead": float(np.median(conv + states)),
+        "states": float(np.median(rest)),
+        "overhead": float(np.median(conv + rest)),
     }
 
 
