@@ -696,6 +696,47 @@ def _add_track_arguments(parser: argparse.ArgumentParser) -> None:
         help="save a figure: scan points, true and estimated trajectories, last scan's particles",
     )
     out.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    _add_follow_arguments(parser)
+
+
+def _add_follow_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--follow`` and its checkpoints (:mod:`smcmc.follow`)."""
+    group = parser.add_argument_group(
+        "streaming", "track points as they arrive (smcmc.Tracker), one JSON line per scan"
+    )
+    group.add_argument(
+        "--follow",
+        metavar="FILE|-",
+        default=None,
+        help="read points as text lines scan,x,y[,time] (optional header; scan the 0-based "
+        "index, never decreasing; an empty scan as 'scan,,' or by skipping its index) from "
+        "FILE or '-' (stdin), and print one JSON line per finished scan (scan, time, "
+        "n_points, estimate, covariance, seconds, evaluations, acceptance, D); a scan is "
+        "finished when the next one's first line arrives or the input ends. Model and prior "
+        "from the options below, as for a --scans table",
+    )
+    group.add_argument(
+        "--follow-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="follow FILE as it grows, until S seconds pass without new data (default: 0, read "
+        "FILE to its end and stop)",
+    )
+    group.add_argument(
+        "--checkpoint",
+        metavar="PATH",
+        default=None,
+        help="with --follow: write the tracker's checkpoint to PATH (atomically) after every "
+        "scan and at the end; if PATH exists, continue from it, skipping the scans it has done",
+    )
+    group.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=None,
+        metavar="N",
+        help="write the checkpoint every N scans instead (default: 1)",
+    )
 
 
 @dataclass(frozen=True)
@@ -953,6 +994,11 @@ def _progress(total: int, desc: str, enabled: bool) -> Iterator[Callable[[int], 
 
 
 def _run_track(args: argparse.Namespace) -> int:
+    from smcmc import follow
+
+    follow.check_follow_arguments(args)
+    if args.follow is not None:
+        return follow.run_follow(args)
     method_names = [args.method]
     for m in args.compare or ():
         if m not in method_names:
