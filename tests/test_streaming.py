@@ -351,3 +351,16 @@ def test_a_save_is_atomic(one, tmp_path, monkeypatch):
         tr.save(path)
     assert path.read_bytes() == blob  # the old checkpoint is intact
     assert sorted(p.name for p in tmp_path.iterdir()) == ["good.ckpt"]
+
+
+@pytest.mark.parametrize(("method", "opts"), ONE_TARGET,
+                         ids=[m + "".join(f"-{v}" for v in o.values()) for m, o in ONE_TARGET])
+def test_a_scans_diagnostics_are_the_summary_of_a_one_scan_run(one, method, opts):
+    ref = smcmc.track(scans=one.scans[:1], model=one.model, prior_mean=one.prior_mean,
+                      prior_cov=one.prior_cov, method=method, seed=5, n_iter=N_ITER,
+                      n_burn=N_BURN, **opts)
+    d = _tracker(one, method, **opts).update(one.scans[0]).diagnostics
+    assert d["evaluations"] == ref.likelihood_evaluations
+    assert d.get("acceptance", {}) == ref.acceptance
+    if "subsample_fraction" in d:
+        assert d["subsample_fraction"] == ref.subsample_fraction

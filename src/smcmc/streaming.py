@@ -146,6 +146,8 @@ class Tracker:
         if spec.stepper is None:
             raise ValueError(f"method {method!r} has no per-scan step and cannot stream")
         limits.check_track([0], method, n_iter, n_burn, opts, n_targets=setup.n_targets)
+        #: The largest scan size that has passed :func:`smcmc.limits.check_track`.
+        self._checked = 0
         meas = setup.model.measurement
         # The model's constants and bounds are cached on first use and cost a scipy search:
         # derive them here, so that a scan's seconds are the filtering's alone.
@@ -271,10 +273,13 @@ class Tracker:
         zy = np.ascontiguousarray(pts[:, 1])
         m = int(zx.shape[0])
         dt, t = self._interval(time)
-        limits.check_track(
-            [m], self._method, self._n_iter, self._n_burn, self._opts,
-            n_targets=self._setup.n_targets,
-        )
+        if m > self._checked:
+            # Every limit grows with M_k: a scan no larger than one that passed passes too.
+            limits.check_track(
+                [m], self._method, self._n_iter, self._n_burn, self._opts,
+                n_targets=self._setup.n_targets,
+            )
+            self._checked = m
         try:
             record = self._setup.model.measurement.scan_record(zx, zy)
         except ValueError as exc:

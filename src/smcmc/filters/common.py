@@ -174,6 +174,22 @@ def _acceptance(accepted: np.ndarray, n_iter: int) -> dict[str, float]:
     return {"joint": float(rate[0]), "refine": float(rate[1])}
 
 
+def scan_acceptance(accepted: np.ndarray, n_iter: int) -> dict[str, float]:
+    """One scan's acceptance rate per move type from its ``(2,)`` accepted counts: the value
+    :func:`_acceptance` gives for a single scan, without its array reductions."""
+    n = float(n_iter)
+    return {"joint": int(accepted[0]) / n, "refine": int(accepted[1]) / n}
+
+
+def scan_fraction(sizes: np.ndarray, m: int) -> float:
+    """One scan's ``D`` from its ``(N, 2)`` sample sizes: the value
+    :func:`smcmc.metrics.subsample_fraction` gives for a single scan (integer sums are exact,
+    whatever their order), ``nan`` without points."""
+    if m <= 0:
+        return float("nan")
+    return int(np.sum(sizes)) / (2.0 * sizes.shape[0] * m)
+
+
 def subsample_diagnostics(
     sizes: np.ndarray, looks: np.ndarray, n_points: np.ndarray, n_burn: int
 ) -> dict[str, Any]:

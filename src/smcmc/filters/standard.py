@@ -4,14 +4,13 @@ the spatial index (option ``index``; :mod:`smcmc.filters.multitarget`)."""
 
 from __future__ import annotations
 
-import numpy as np
-
 from smcmc.filters.common import (
     PROPOSAL_COV,
     ChainStepper,
     StepOut,
     _acceptance,
     chain_settings,
+    scan_acceptance,
 )
 from smcmc.filters.multitarget import INDEX, MOVES, MultiStepper, is_multi
 from smcmc.filters.registry import register
@@ -35,7 +34,7 @@ class StandardStepper(ChainStepper):
     def scan_diagnostics(self, out: StepOut, m: int) -> dict:
         res = out.counters
         return {
-            "acceptance": _acceptance(np.asarray(res.accepted)[None], self.n_iter),
+            "acceptance": scan_acceptance(res.accepted, self.n_iter),
             "evaluations": int(res.evaluations),
         }
 

@@ -17,6 +17,8 @@ from smcmc.filters.common import (
     _acceptance,
     _audit_summary,
     chain_settings,
+    scan_acceptance,
+    scan_fraction,
     subsample_diagnostics,
 )
 from smcmc.filters.registry import register
@@ -128,8 +130,8 @@ class PaperStepper(ChainStepper):
     def scan_diagnostics(self, out, m: int) -> dict:
         res = out.counters
         return {
-            "acceptance": _acceptance(np.asarray(res.accepted)[None], self.n_iter),
-            "subsample_fraction": subsample_fraction(np.asarray(res.sizes)[None], [m]),
+            "acceptance": scan_acceptance(res.accepted, self.n_iter),
+            "subsample_fraction": scan_fraction(res.sizes, m),
             "evaluations": int(res.evaluations),
         }
 
