@@ -5,11 +5,10 @@ with the correction on the full data; with several targets, the per-target scree
 from __future__ import annotations
 
 from smcmc.filters.common import PROPOSAL_COV
-from smcmc.filters.multitarget import MOVES, MULTI_INDEX, is_multi, run_multi
+from smcmc.filters.multitarget import MOVES, MULTI_INDEX, MultiStepper, is_multi
 from smcmc.filters.registry import register
-from smcmc.filters.screened import GUARD, KAPPA, NEWTON, ORDER, RHO, SETTLE, _run_screened
+from smcmc.filters.screened import GUARD, KAPPA, NEWTON, ORDER, RHO, SETTLE, screened_stepper
 from smcmc.kernels.screened import ScreenConfig
-from smcmc.problem import Problem
 
 
 @register(
@@ -17,12 +16,12 @@ from smcmc.problem import Problem
     summary="exact delayed acceptance: the fast variant's screen, the correction on all points "
     "(several targets: per-target screen, correction on the indexed points)",
 )
-def _run_delayed(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
-    if is_multi(problem):
-        return run_multi(problem, base, n_iter, n_burn, opts, tick, delayed=True)
+def _delayed(setup, n_iter: int, n_burn: int, opts: dict):
+    if is_multi(setup):
+        return MultiStepper(setup, n_iter, n_burn, opts, delayed=True)
     cfg = ScreenConfig(
         order=opts["order"], delayed=True, subsample=False, delta=0.5, gamma=2.0, p=2.0,
         first_batch=1, newton=opts["newton"], kappa=opts["kappa"], rho=opts["rho"],
         settle=opts["settle"], strata=False, cache=False, audit=False, guard=opts["guard"],
     )
-    return _run_screened(problem, base, n_iter, n_burn, opts, cfg, tick)
+    return screened_stepper(setup, n_iter, n_burn, opts, cfg)

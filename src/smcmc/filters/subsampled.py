@@ -13,21 +13,22 @@ import numpy as np
 
 from smcmc.filters.common import (
     PROPOSAL_COV,
+    ChainStepper,
     _acceptance,
     _audit_summary,
-    _chain,
     chain_settings,
+    scan_acceptance,
+    scan_fraction,
     subsample_diagnostics,
 )
-from smcmc.filters.multitarget import MOVES, MULTI_INDEX, is_multi, run_multi
+from smcmc.filters.multitarget import MOVES, MULTI_INDEX, MultiStepper, is_multi
 from smcmc.filters.registry import register
-from smcmc.filters.screened import GUARD, KAPPA, NEWTON, ORDER, RHO, SETTLE, _run_screened
+from smcmc.filters.screened import GUARD, KAPPA, NEWTON, ORDER, RHO, SETTLE, screened_stepper
 from smcmc.kernels.screened import ScreenConfig
 from smcmc.kernels.smcmc import PaperConfig, subsampled_scan
 from smcmc.kernels.subsample import BOUND_MODES
 from smcmc.metrics import subsample_fraction
 from smcmc.options import Option
-from smcmc.problem import Problem
 
 VARIANTS = ("fast", "paper")
 
@@ -101,34 +102,70 @@ OPTIONS: tuple[Option, ...] = (
 )
 
 
+class PaperStepper(ChainStepper):
+    """The paper's Algorithms 2 and 3 (:func:`smcmc.kernels.smcmc.subsampled_scan`)."""
+
+    def __init__(self, setup, n_iter: int, n_burn: int, kernel, audit: bool) -> None:
+        super().__init__(setup, n_iter, n_burn, kernel)
+        self.audit = audit
+
+    def summarise(self, outs, n_points) -> dict:
+        n_iter, n_burn = self.n_iter, self.n_burn
+        particles, est, covs, c = self.chain_outputs(outs)
+        accepted, sizes, looks = c["accepted"], c["sizes"], c["looks"]
+        evaluations = c["evaluations"]
+        gradient_evaluations, disagree = c["gradient_evaluations"], c["disagreements"]
+        diagnostics = subsample_diagnostics(sizes, looks, n_points, n_burn)
+        diagnostics["gradient_evaluations"] = int(gradient_evaluations.sum())
+        diagnostics["sample_sizes"] = sizes
+        diagnostics["looks"] = looks
+        if self.audit:
+            decisions = n_iter * int(np.count_nonzero(n_points))
+            diagnostics["audit"] = _audit_summary(disagree.sum(axis=0), 2 * decisions)
+        return {
+            "estimates": est, "covariances": covs, "particles": particles,
+            "evaluations": int(evaluations.sum()),
+            "subsample_fraction": subsample_fraction(sizes, n_points),
+            "acceptance": _acceptance(accepted, n_iter),
+            "diagnostics": diagnostics,
+        }
+
+    def scan_diagnostics(self, out, m: int) -> dict:
+        res = out.counters
+        return {
+            "acceptance": scan_acceptance(res.accepted, self.n_iter),
+            "subsample_fraction": scan_fraction(res.sizes, m),
+            "evaluations": int(res.evaluations),
+        }
+
+
 @register(
     "subsampled", OPTIONS, variants=VARIANTS,
     summary="adaptive subsampling: `variant=\"fast\"` (surrogate screen, strata) or "
     "`\"paper\"` (Algorithms 2 and 3)",
 )
-def _run_subsampled(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
+def _subsampled(setup, n_iter: int, n_burn: int, opts: dict):
     if opts["variant"] == "paper":
-        if is_multi(problem):
+        if is_multi(setup):
             raise ValueError('variant="paper" tracks one target; with several use the default '
                              'variant="fast"')
-        return _run_paper(problem, base, n_iter, n_burn, opts, tick)
-    if is_multi(problem):
+        return _paper(setup, n_iter, n_burn, opts)
+    if is_multi(setup):
         if opts["order"] != 2 or not opts["delayed"]:
             raise ValueError("with several targets the fast variant screens with the "
                              "second-order surrogate: order must be 2 and delayed true")
-        return run_multi(problem, base, n_iter, n_burn, opts, tick, delayed=True,
-                         subsample=True)
+        return MultiStepper(setup, n_iter, n_burn, opts, delayed=True, subsample=True)
     cfg = ScreenConfig(
         order=opts["order"], delayed=opts["delayed"], subsample=True, delta=opts["delta"],
         gamma=opts["gamma"], p=opts["p"], first_batch=opts["first_batch"],
         newton=opts["newton"], kappa=opts["kappa"], rho=opts["rho"], settle=opts["settle"],
         strata=opts["strata"], cache=opts["cache"], audit=opts["audit"], guard=opts["guard"],
     )
-    return _run_screened(problem, base, n_iter, n_burn, opts, cfg, tick)
+    return screened_stepper(setup, n_iter, n_burn, opts, cfg)
 
 
-def _run_paper(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
-    meas = problem.model.measurement
+def _paper(setup, n_iter: int, n_burn: int, opts: dict) -> PaperStepper:
+    meas = setup.model.measurement
     lo, hi = meas.term_bounds
     span = hi - lo  # infinite without clutter: the data-free bound then never stops early
     chain = chain_settings(n_iter, n_burn, opts)
@@ -138,25 +175,7 @@ def _run_paper(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tic
         audit=opts["audit"],
     )
 
-    def scan(k, prev, motion, rng):
-        return subsampled_scan(
-            prev, problem.zx[k], problem.zy[k], motion, chain, problem.records[k], cfg, rng
-        )
+    def kernel(prev, scan, motion, rng):
+        return subsampled_scan(prev, scan.zx, scan.zy, motion, chain, scan.record, cfg, rng)
 
-    particles, est, covs, c = _chain(problem, base, n_iter - n_burn, scan, tick)
-    accepted, sizes, looks, evaluations = c["accepted"], c["sizes"], c["looks"], c["evaluations"]
-    gradient_evaluations, disagree = c["gradient_evaluations"], c["disagreements"]
-    diagnostics = subsample_diagnostics(sizes, looks, problem.n_points, n_burn)
-    diagnostics["gradient_evaluations"] = int(gradient_evaluations.sum())
-    diagnostics["sample_sizes"] = sizes
-    diagnostics["looks"] = looks
-    if opts["audit"]:
-        decisions = n_iter * int(np.count_nonzero(problem.n_points))
-        diagnostics["audit"] = _audit_summary(disagree.sum(axis=0), 2 * decisions)
-    return {
-        "estimates": est, "covariances": covs, "particles": particles,
-        "evaluations": int(evaluations.sum()),
-        "subsample_fraction": subsample_fraction(sizes, problem.n_points),
-        "acceptance": _acceptance(accepted, n_iter),
-        "diagnostics": diagnostics,
-    }
+    return PaperStepper(setup, n_iter, n_burn, kernel, opts["audit"])
