@@ -364,3 +364,14 @@ def test_a_scans_diagnostics_are_the_summary_of_a_one_scan_run(one, method, opts
     assert d.get("acceptance", {}) == ref.acceptance
     if "subsample_fraction" in d:
         assert d["subsample_fraction"] == ref.subsample_fraction
+
+
+@pytest.mark.parametrize("method", ["standard", "delayed"])
+def test_a_k_target_scans_diagnostics_are_the_summary_of_a_one_scan_run(two, method):
+    ref = smcmc.track(scans=two.scans[:1], model=two.model, prior_mean=two.prior_mean,
+                      prior_cov=two.prior_cov, method=method, seed=5, n_iter=N_ITER,
+                      n_burn=N_BURN)
+    d = _tracker(two, method).update(two.scans[0]).diagnostics
+    assert d["evaluations"] == ref.likelihood_evaluations
+    assert d["acceptance"] == ref.acceptance
+    assert d.get("subsample_fraction", 1.0) == ref.subsample_fraction
