@@ -3,7 +3,9 @@
 The Python layer validates and prepares arrays; the compiled kernels in :mod:`smcmc.kernels`
 trust what they get. Each scan draws its randomness from its own child seed stream
 (:mod:`smcmc.seeds`), so a result depends only on the seed, never on what ran before it. The
-methods live in :mod:`smcmc.filters`, one module each.
+methods live in :mod:`smcmc.filters`, one module each, as per-scan steps
+(:class:`smcmc.filters.common.Stepper`): :func:`track` runs them over every scan, and
+:class:`smcmc.streaming.Tracker` one scan at a time, with the same numbers.
 """
 
 from __future__ import annotations

@@ -8,7 +8,10 @@ the :class:`~smcmc.options.Option` tuple it takes. Layout:
 - :mod:`smcmc.result`: :class:`TrackResult` and :func:`to_jsonable`;
 - :mod:`smcmc.tracking`: :func:`track`;
 - :mod:`smcmc.filters.registry`: the registry, the one :func:`warm_up` and the README's table;
-- :mod:`smcmc.filters.common`: the MCMC runners' shared loop and summaries;
+- :mod:`smcmc.filters.common`: the per-scan :class:`~smcmc.filters.common.Stepper` every
+  method registers, the loop over a problem's scans (:func:`~smcmc.filters.common.run_steps`,
+  what :func:`smcmc.track` runs; :class:`smcmc.Tracker` calls the steps one by one) and the
+  MCMC methods' shared step and summaries;
 - one module per method (``standard``, ``subsampled``, ``delayed``, ``bootstrap``, ``kalman``,
   ``laplace``; ``screened`` is the sampler shared by ``subsampled`` and ``delayed``).
 
