@@ -695,6 +695,12 @@ def _add_track_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE.png",
         help="save a figure: scan points, true and estimated trajectories, last scan's particles",
     )
+    out.add_argument(
+        "--animate",
+        metavar="FILE.gif",
+        help="save an animated GIF of the first method's run, a frame per scan: the points, the "
+        "truth, the estimate and the particle cloud (the folder must exist)",
+    )
     out.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
@@ -964,6 +970,7 @@ def _run_track(args: argparse.Namespace) -> int:
 
         # Fail on a bad figure name or an unwritable folder before the tracking, not after it.
         plot_path = plotting.check_figure_path(args.plot, flag="--plot", writable=True)
+    animate_path = _check_animate_path(args.animate)
     inp = _track_input(args)
     _check_methods_track_targets(args, inp.n_targets)
     show = not args.no_progress and not args.json and sys.stderr.isatty()
@@ -1010,6 +1017,38 @@ def _run_track(args: argparse.Namespace) -> int:
             return EXIT_ERROR
         if not args.json:
             print(f"figure written to {plot_path}")
+    if animate_path is not None:
+        return _write_animation(animate_path, results[0], inp.scans, quiet=args.json)
+    return 0
+
+
+def _check_animate_path(path: str | None) -> Path | None:
+    """``--animate``'s file, checked before the tracking (a .gif in an existing folder)."""
+    if path is None:
+        return None
+    from smcmc.animation import check_animation_path
+
+    return check_animation_path(path, flag="--animate")
+
+
+def _write_animation(
+    path: Path, result: smcmc.TrackResult, scans: Sequence[np.ndarray], quiet: bool
+) -> int:
+    """Write ``--animate``'s GIF after the results are printed; a failure is one line."""
+    from smcmc.animation import animate
+
+    try:
+        animate(result, scans, path)
+    except (ValueError, OSError, MemoryError) as exc:
+        reason = _one_line(str(exc)) or type(exc).__name__
+        print(
+            f"{PROG}: error: --animate: the animation {str(path)!r} could not be written "
+            f"({reason}); the results above are complete",
+            file=sys.stderr,
+        )
+        return EXIT_ERROR
+    if not quiet:
+        print(f"animation written to {path}")
     return 0
 
 
