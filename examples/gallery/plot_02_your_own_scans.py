@@ -18,7 +18,8 @@ import pandas as pd
 import smcmc
 from smcmc.io import read_truth, write_truth
 
-folder = Path(tempfile.mkdtemp())
+workdir = tempfile.TemporaryDirectory()
+folder = Path(workdir.name)
 sim = smcmc.simulate(smcmc.ScenarioConfig(n_steps=6, lambda_target=100, lambda_clutter=1500),
                      seed=4)
 smcmc.write_scans(folder / "scans.csv", sim.scans)          # columns scan, x, y
@@ -87,3 +88,4 @@ ax.errorbar(result.estimates[:, 0], result.estimates[:, 1], xerr=2 * sd[:, 0],
 ax.set(aspect="equal", xlabel="x", ylabel="y", title="points within 4 of each estimate")
 ax.legend()
 plt.show()
+workdir.cleanup()

@@ -24,7 +24,8 @@ print("built-in studies:", ", ".join(builtin_studies()))
 study = load_study("measurements").quick_preset().replace(runs=1)
 print([s.label for s in study.settings], [m.label for m in study.methods])
 
-out = tempfile.mkdtemp()
+workdir = tempfile.TemporaryDirectory()
+out = workdir.name
 summary = run_study(study, out, backend="serial", progress=False)
 print(f"{summary.computed} tasks computed in {summary.seconds:.1f} s")
 
@@ -53,3 +54,4 @@ fig, ax = plt.subplots(figsize=(10, 7), layout="constrained")
 ax.imshow(plt.imread(figure))
 ax.set_axis_off()
 plt.show()
+workdir.cleanup()
