@@ -45,10 +45,11 @@ CASES: tuple[tuple[str, dict[str, Any], dict[str, Any]], ...] = (
     ("standard-k2-joint", {"preset": "parallel", "lambda_target": 100.0},
      {"method": "standard", "moves": "joint"}),
     ("delayed-k2", {"preset": "crossing", "lambda_target": 100.0}, {"method": "delayed"}),
-    ("fast-k3", {"preset": "swarm", "n_targets": 3, "lambda_target": 100.0},
-     {"method": "subsampled", "audit": True}),
     ("standard-k3-full", {"preset": "swarm", "n_targets": 3, "lambda_target": 100.0},
      {"method": "standard", "index": False}),
+    # New cases go last: a case's scenario and track seeds are its position in this list.
+    ("fast-k3", {"preset": "swarm", "n_targets": 3, "lambda_target": 100.0},
+     {"method": "subsampled", "audit": True}),
 )
 N_STEPS = 6
 N_ITER, N_BURN = 200, 50
