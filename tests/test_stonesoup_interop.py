@@ -416,7 +416,8 @@ def test_example_runs_quick(tmp_path):
     out = tmp_path / "pipeline.png"
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MPLBACKEND": "Agg"}
     res = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "stonesoup_pipeline.py"), str(out), "--quick"],
+        [sys.executable, str(ROOT / "examples" / "gallery" / "plot_08_stonesoup_pipeline.py"),
+         str(out), "--quick"],
         capture_output=True, text=True, env=env, timeout=600, check=False,
     )
     assert res.returncode == 0, res.stderr

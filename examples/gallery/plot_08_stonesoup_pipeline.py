@@ -12,8 +12,10 @@ returns at most one point per target), smcmc's
 
 Run::
 
-    python examples/stonesoup_pipeline.py                 # figure in out/stonesoup_pipeline.png
-    python examples/stonesoup_pipeline.py fig.png --quick # 5 scans, shorter chains
+    python examples/gallery/plot_08_stonesoup_pipeline.py          # out/stonesoup_pipeline.png
+    python examples/gallery/plot_08_stonesoup_pipeline.py fig.png --quick  # 5 scans, short chains
+
+The documentation's build runs it with ``--quick``.
 
 It needs ``pip install 'smcmc[stonesoup]'``. The first run compiles smcmc's kernels (tens of
 seconds); later runs load them from numba's cache.
@@ -54,8 +56,9 @@ parser.add_argument("out", nargs="?", default="out/stonesoup_pipeline.png",
                     help="figure file (default: out/stonesoup_pipeline.png)")
 parser.add_argument("--quick", action="store_true", help="5 scans and short chains")
 parser.add_argument("--seed", type=int, default=1)
-# sphinx-gallery runs the file with its own argv; read ours only when run as a script.
-args = parser.parse_args(sys.argv[1:] if __name__ == "__main__" else [])
+# The documentation's build (sphinx-gallery) runs the quick version and shows the figure.
+GALLERY = "sphinx_gallery" in sys.modules
+args = parser.parse_args(["--quick"] if GALLERY else sys.argv[1:])
 
 LAMBDA_TARGET, LAMBDA_CLUTTER = 500.0, 2000.0
 REGION = (-100.0, 100.0, -100.0, 100.0)
@@ -98,12 +101,13 @@ detector = sm.PoissonDetectionSimulator(
 # ----------------------------------------------------------------
 # The model is built from the same Stone Soup transition and measurement models and the
 # rates; the prior is one Stone Soup ``GaussianState`` per target, of the state one interval
-# before the first scan. ``method="delayed"`` is smcmc's fast sampler for several targets.
+# before the first scan. The default ``method="subsampled"`` is smcmc's fast sampler, for
+# several targets as for one.
 
 model = sm.tracking_model(transition, measurement, lambda_target=[LAMBDA_TARGET] * 2,
                           lambda_clutter=LAMBDA_CLUTTER, clutter_area=AREA)
 prior = [GaussianState(s - [s[1], 0, s[3], 0], np.diag([1.0, 0.1, 1.0, 0.1])) for s in starts]
-tracker = sm.SMCMCTracker(detector=detector, model=model, prior=prior, method="delayed",
+tracker = sm.SMCMCTracker(detector=detector, model=model, prior=prior, method="subsampled",
                           seed=args.seed, n_iter=N_ITER, n_burn=N_BURN)
 
 last_detections: set = set()
@@ -171,6 +175,7 @@ ax_metric.set_xlabel("seconds since the first scan")
 ax_metric.set_ylabel("distance")
 ax_metric.legend()
 fig.tight_layout()
-atomic_write(args.out, lambda tmp: fig.savefig(tmp, dpi=100))
-plt.close(fig)
-print(f"figure: {args.out}")
+if not GALLERY:
+    atomic_write(args.out, lambda tmp: fig.savefig(tmp, dpi=100))
+    plt.close(fig)
+    print(f"figure: {args.out}")
