@@ -129,7 +129,7 @@ def test_a_tracker_validates_as_track_does(one, two):
     with pytest.raises(ValueError, match="method must be one of"):
         smcmc.Tracker(one.model, m, c, method="nope")
     with pytest.raises(ValueError, match="tracks one target"):
-        smcmc.Tracker(two.model, two.prior_mean, two.prior_cov, method="subsampled")
+        smcmc.Tracker(two.model, two.prior_mean, two.prior_cov, method="bootstrap")
     with pytest.raises(ValueError, match="prior_mean"):
         smcmc.Tracker(one.model, m[:3], c)
     with pytest.raises(ValueError, match="model must be a TrackingModel"):
