@@ -252,6 +252,40 @@ def _surrogate_change(kind: int, t: int, g: np.ndarray, hess: np.ndarray, d: np.
     return out
 
 
+@njit(inline="always")
+def screen_start(prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motion, rec: Targets,
+                 guard: float, tol: float, walk, rng) -> tuple:
+    """A screened scan's start (module docstring): the grid and the cache, the mode search from
+    the predicted positions (``tol`` as :func:`mode_search`'s), the chain's start there, the
+    surrogate's gradient and Hessian blocks at the mode and the guard's first criterion.
+    Returns ``(grid, cache, pos, g, hess, guarded, evaluations)``."""
+    k = prev.shape[1]
+    # The search starts at the predicted positions: the chain's cache is built there first.
+    start = np.empty((k, 4))
+    pos = np.empty((k, 2))
+    for t in range(k):
+        m0, m1, _, _, _ = _predictive(prev, motion, t)
+        pos[t, 0], pos[t, 1] = m0, m1
+        start[t, 0], start[t, 1], start[t, 2], start[t, 3] = m0, m1, 0.0, 0.0
+    grid = scan_grid(rec, zx, zy)
+    cache, _ = start_cache(rec, zx, zy, grid, start, motion.h)
+    evaluations = zx.shape[0]
+    evaluations += mode_search(rec, grid, cache, prev, motion, pos, tol)
+    start_at(prev, motion, pos, rng, walk.xprev, walk.x)
+    g = np.zeros((k, 2))
+    hess = np.zeros((2 * k, 2 * k))
+    mass = np.zeros(k)
+    cells = np.empty(UNION_CELLS, dtype=np.int64)
+    for t in range(k):
+        evaluations += _expansion_block(rec, grid, cache, pos, t, cells, g, hess, True, mass)
+    guarded = np.zeros(k, dtype=np.int64)
+    if guard > 0.0:
+        for t in range(k):
+            if mass[t] < GUARD_MIN_TARGET:
+                guarded[t] = 1
+    return grid, cache, pos, g, hess, guarded, evaluations
+
+
 @njit(cache=True)
 def multi_delayed_scan(
     prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motion, chain: Chain,
@@ -280,29 +314,9 @@ def multi_delayed_scan(
     accepted = np.zeros(n_moves, dtype=np.int64)
     screened = np.zeros(n_moves, dtype=np.int64)
     walk = new_walk(k)
-    # The search starts at the predicted positions: the chain's cache is built there first.
-    start = np.empty((k, 4))
-    pos = np.empty((k, 2))
-    for t in range(k):
-        m0, m1, _, _, _ = _predictive(prev, motion, t)
-        pos[t, 0], pos[t, 1] = m0, m1
-        start[t, 0], start[t, 1], start[t, 2], start[t, 3] = m0, m1, 0.0, 0.0
-    grid = scan_grid(rec, zx, zy)
-    cache, _ = start_cache(rec, zx, zy, grid, start, h)
-    evaluations = zx.shape[0]
-    evaluations += mode_search(rec, grid, cache, prev, motion, pos)
-    start_at(prev, motion, pos, rng, walk.xprev, walk.x)
-    g = np.zeros((k, 2))
-    hess = np.zeros((2 * k, 2 * k))
-    mass = np.zeros(k)
-    cells = np.empty(UNION_CELLS, dtype=np.int64)
-    for t in range(k):
-        evaluations += _expansion_block(rec, grid, cache, pos, t, cells, g, hess, True, mass)
-    guarded = np.zeros(k, dtype=np.int64)
-    if guard > 0.0:
-        for t in range(k):
-            if mass[t] < GUARD_MIN_TARGET:
-                guarded[t] = 1
+    grid, cache, pos, g, hess, guarded, evaluations = screen_start(
+        prev, zx, zy, motion, rec, guard, 0.0, walk, rng
+    )
     passed_t = np.zeros(k, dtype=np.int64)
     accepted_t = np.zeros(k, dtype=np.int64)
     n_guarded = 0

@@ -54,16 +54,10 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from smcmc.kernels.grid import UNION_CELLS, cell_span
+from smcmc.kernels.grid import cell_span
 from smcmc.kernels.likelihood import mixture_point_bound
-from smcmc.kernels.moves import Chain, Motion, block_position, keep, new_walk, start_at
-from smcmc.kernels.multidelayed import (
-    _deviations,
-    _expansion_block,
-    _predictive,
-    _surrogate_change,
-    mode_search,
-)
+from smcmc.kernels.moves import Chain, Motion, block_position, keep, new_walk
+from smcmc.kernels.multidelayed import _deviations, _surrogate_change, screen_start
 from smcmc.kernels.multitarget import (
     CANCEL,
     Cache,
@@ -73,11 +67,9 @@ from smcmc.kernels.multitarget import (
     move_ratio,
     one_target_ratio,
     propose_move,
-    scan_grid,
-    start_cache,
 )
 from smcmc.kernels.proxy import move_coefficients, residual_range
-from smcmc.kernels.screened import BALL_SDS, GUARD_MIN_TARGET
+from smcmc.kernels.screened import BALL_SDS
 from smcmc.kernels.subsample import UNIFORM_BLOCK, look_schedule, merge_batch
 from smcmc.kernels.targets import Targets, share
 
@@ -578,28 +570,9 @@ def multi_subsampled_scan(
     accepted = np.zeros(n_moves, dtype=np.int64)
     screened = np.zeros(n_moves, dtype=np.int64)
     walk = new_walk(k)
-    start = np.empty((k, 4))
-    pos = np.empty((k, 2))
-    for t in range(k):
-        m0, m1, _, _, _ = _predictive(prev, motion, t)
-        pos[t, 0], pos[t, 1] = m0, m1
-        start[t, 0], start[t, 1], start[t, 2], start[t, 3] = m0, m1, 0.0, 0.0
-    grid = scan_grid(rec, zx, zy)
-    cache, _ = start_cache(rec, zx, zy, grid, start, h)
-    evaluations = zx.shape[0]
-    evaluations += mode_search(rec, grid, cache, prev, motion, pos, MODE_TOL)
-    start_at(prev, motion, pos, rng, walk.xprev, walk.x)
-    g = np.zeros((k, 2))
-    hess = np.zeros((2 * k, 2 * k))
-    mass = np.zeros(k)
-    cells = np.empty(UNION_CELLS, dtype=np.int64)
-    for t in range(k):
-        evaluations += _expansion_block(rec, grid, cache, pos, t, cells, g, hess, True, mass)
-    guarded = np.zeros(k, dtype=np.int64)
-    if cfg.guard > 0.0:
-        for t in range(k):
-            if mass[t] < GUARD_MIN_TARGET:
-                guarded[t] = 1
+    grid, cache, pos, g, hess, guarded, evaluations = screen_start(
+        prev, zx, zy, motion, rec, cfg.guard, MODE_TOL, walk, rng
+    )
     active = guarded == 0
     st = build_strata(rec, grid, cache, pos, hess, active, cfg)
     exact_points = st.exact_lo[k]
