@@ -1051,20 +1051,15 @@ def _run_track(args: argparse.Namespace) -> int:
         print(_track_text(results, ratios=bool(args.compare)))
         sys.stdout.flush()
     if plot_path is not None:
-        try:
-            plotting.plot_result(plot_path, results[0], inp.scans)
-        except (ValueError, OSError, MemoryError) as exc:
-            reason = _one_line(str(exc)) or type(exc).__name__
-            print(
-                f"{PROG}: error: --plot: the figure {str(plot_path)!r} could not be written "
-                f"({reason}); the results above are complete",
-                file=sys.stderr,
-            )
-            return EXIT_ERROR
-        if not args.json:
-            print(f"figure written to {plot_path}")
+        rc = _write_output("--plot", "figure", plot_path, args.json,
+                           lambda: plotting.plot_result(plot_path, results[0], inp.scans))
+        if rc:
+            return rc
     if animate_path is not None:
-        return _write_animation(animate_path, results[0], inp.scans, quiet=args.json)
+        from smcmc.animation import animate
+
+        return _write_output("--animate", "animation", animate_path, args.json,
+                             lambda: animate(results[0], inp.scans, animate_path))
     return 0
 
 
@@ -1077,24 +1072,21 @@ def _check_animate_path(path: str | None) -> Path | None:
     return check_animation_path(path, flag="--animate")
 
 
-def _write_animation(
-    path: Path, result: smcmc.TrackResult, scans: Sequence[np.ndarray], quiet: bool
-) -> int:
-    """Write ``--animate``'s GIF after the results are printed; a failure is one line."""
-    from smcmc.animation import animate
-
+def _write_output(flag: str, noun: str, path: Path, quiet: bool, write) -> int:
+    """Write ``--plot``'s figure or ``--animate``'s GIF (``write()``) after the results are
+    printed; a failure is one line, the results staying valid."""
     try:
-        animate(result, scans, path)
+        write()
     except (ValueError, OSError, MemoryError) as exc:
         reason = _one_line(str(exc)) or type(exc).__name__
         print(
-            f"{PROG}: error: --animate: the animation {str(path)!r} could not be written "
+            f"{PROG}: error: {flag}: the {noun} {str(path)!r} could not be written "
             f"({reason}); the results above are complete",
             file=sys.stderr,
         )
         return EXIT_ERROR
     if not quiet:
-        print(f"animation written to {path}")
+        print(f"{noun} written to {path}")
     return 0
 
 

@@ -173,14 +173,19 @@ class Strata(NamedTuple):
 
 
 @njit(inline="always")
+def _eigenvalues(a: float, b: float, c: float) -> tuple[float, float]:
+    """The eigenvalues ``(lo, hi)`` of the symmetric matrix ``[[a, b], [b, c]]``."""
+    half = 0.5 * (a + c)
+    root = math.sqrt(0.25 * (a - c) ** 2 + b * b)
+    return half - root, half + root
+
+
+@njit(inline="always")
 def _ball(hess: np.ndarray, t: int) -> float:
     """``BALL_SDS`` standard deviations of ``-H_tt``, or ``inf`` where it is not positive
     definite."""
-    a, b, c = -hess[2 * t, 2 * t], -hess[2 * t, 2 * t + 1], -hess[2 * t + 1, 2 * t + 1]
-    det = a * c - b * b
-    if not (a > 0.0 and det > 0.0):
-        return math.inf
-    lam_min = 0.5 * (a + c) - math.sqrt(0.25 * (a - c) ** 2 + b * b)
+    lam_min, _ = _eigenvalues(-hess[2 * t, 2 * t], -hess[2 * t, 2 * t + 1],
+                              -hess[2 * t + 1, 2 * t + 1])
     if not lam_min > 0.0:
         return math.inf
     return BALL_SDS / math.sqrt(lam_min)
@@ -216,7 +221,7 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
                 for p in range(grid.start[cj], grid.start[cj + 1]):
                     if _within(cache.zx[p], cache.zy[p], pos[t, 0], pos[t, 1], influence[t]):
                         count[p] += 1
-    # Two passes per target: count the strata's sizes, then fill them.
+    # Per target its members, then its exact stratum and subsampled rows; then all in one.
     exact_lo = np.zeros(k + 1, dtype=np.int64)
     lo = np.zeros(k + 1, dtype=np.int64)
     members = np.empty(m, dtype=np.int64)
@@ -232,8 +237,7 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
             bound_parts.append(np.empty(0))
             continue
         p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
-        tr = 0.5 * (p00 + p11)
-        lam_max = tr + math.sqrt(max(tr * tr - (p00 * p11 - p01 * p01), 0.0))
+        _, lam_max = _eigenvalues(p00, p01, p11)
         rho = ball[t] * math.sqrt(lam_max)
         scale = lam_max**1.5
         log_a = math.log(rec.a[t])
@@ -345,9 +349,7 @@ def _influence_radius(rec: Targets, t: int, c_min: float, k: int) -> float:
     if not c_min > 0.0:
         return math.inf
     q = 2.0 * (math.log(rec.a[t]) + math.log(k) - math.log(INFLUENCE) - math.log(c_min))
-    p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
-    tr = 0.5 * (p00 + p11)
-    lam_min = tr - math.sqrt(max(tr * tr - (p00 * p11 - p01 * p01), 0.0))
+    lam_min, _ = _eigenvalues(rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2])
     return math.sqrt(max(q, 0.0) / lam_min)
 
 
@@ -634,12 +636,12 @@ def multi_subsampled_scan(
                 screened[mv] += 1
                 log_u2 = np.log(rng.random())
             sub = False
-            if screen and not is_all_block(kind) and n_out == 0:
+            n0 = n1 = 0.0
+            if screen and not is_all_block(kind) and n_out == 0 and math.isfinite(st.ball[t]):
                 n0, n1 = block_position(h, walk.xs, t)
-                sub = _in_ball(pos, st.ball, t, n0, n1) and math.isfinite(st.ball[t])
+                sub = _in_ball(pos, st.ball, t, n0, n1)
             if sub:
                 c0, c1 = block_position(h, walk.x, t)
-                n0, n1 = block_position(h, walk.xs, t)
                 e0, e1 = pos[t, 0], pos[t, 1]
                 ea, eb = st.exact_lo[t], st.exact_lo[t + 1]
                 exact_sum = _exact_part(rec, cache, st, t, n0, n1, walk.x, h, tgen, synced,
