@@ -60,6 +60,8 @@ def _batch_se(samples, n_batches=20):
 #: Three targets: 0 and 1 overlap (3 sds apart), 2 stands alone; 60 points each in clutter.
 POSITIONS = np.array([[0.0, 0.0], [3.0, 0.0], [40.0, 10.0]])
 RATE, N_CLUTTER, HALF = 60.0, 1500, 60.0
+#: Three targets 3 sds apart from each other.
+TRIANGLE = np.array([[0.0, 0.0], [3.0, 0.0], [1.5, 2.6]])
 
 
 def _three_targets(seed=3):
@@ -105,14 +107,22 @@ def test_strata_split_the_surrogate_into_exact_and_one_target_rows():
         np.testing.assert_allclose(rows[:, RG0 + 2], blk[:, 0, 0], atol=tol)
         np.testing.assert_allclose(rows[:, RG0 + 3], blk[:, 0, 1], atol=tol)
         np.testing.assert_allclose(rows[:, RG0 + 4], blk[:, 1, 1], atol=tol)
+        dropped = orig[st.drop[st.drop_lo[t]:st.drop_lo[t + 1]]]
+        assert not set(dropped) & (set(idx) | set(exact))
         others = [s for s in range(3) if s != t]
-        # Another target's share there stays below INFLUENCE c_i / K, its weight below
-        # INFLUENCE / K, and the rows' one-target numbers differ from the superposition's by
+        # The other targets' shares there stay below INFLUENCE (c_i + t's share), their weights
+        # below INFLUENCE, and the rows' one-target numbers differ from the superposition's by
         # less than that times their scale.
-        assert np.all(ref.weights[np.ix_(idx, others)] <= INFLUENCE / 3)
-        # Together with the exact stratum they hold all of target t's surrogate.
-        members = np.concatenate([idx, exact])
+        assert np.all(ref.weights[np.ix_(idx, others)].sum(axis=1) <= INFLUENCE)
+        # At a dropped point t's own weight is below INFLUENCE; what that neglects is in slack.
+        assert np.all(ref.weights[dropped, t] <= INFLUENCE)
+        assert 0.0 <= st.slack[t] <= INFLUENCE * max(dropped.size, 1) * 10
+        # With the exact stratum and the dropped points they hold all of target t's surrogate.
+        members = np.concatenate([idx, exact, dropped])
         np.testing.assert_allclose(ref.gradients[members, t].sum(axis=0), g[t], rtol=1e-9)
+        # A point beyond them carries none of t's weight.
+        rest = np.setdiff1d(np.arange(zx.size), members)
+        assert np.all(ref.weights[rest, t] <= 1e-15)
     # Targets 0 and 1 share the points between them; target 2 shares none with them.
     e0 = set(orig[st.exact[st.exact_lo[0]:st.exact_lo[1]]])
     e1 = set(orig[st.exact[st.exact_lo[1]:st.exact_lo[2]]])
@@ -121,6 +131,30 @@ def test_strata_split_the_surrogate_into_exact_and_one_target_rows():
     assert shared.sum() > 50 and set(np.flatnonzero(shared)) <= e0 & e1
     # Target 2 alone: most of the points within its reach are subsampled.
     assert st.lo[3] - st.lo[2] > 2 * (st.exact_lo[3] - st.exact_lo[2])
+
+
+def test_a_pair_eight_sds_apart_keeps_its_points_solo_and_drops_the_others():
+    # The paper's 500 points a target. Each target's share is negligible at the other's
+    # points though within its cut-off (the ratio of shares is e^-(64 - 16 x)/2 at x sds from
+    # a target towards the other), so neither sums the other's points, and its own points are
+    # solo but for those beyond about 1.1 sds towards the other (less the balls: a sixth).
+    rng = np.random.default_rng(4)
+    pos = np.array([[0.0, 0.0], [8.0, 0.0]])
+    lik = MultiTargetLikelihood([500.0] * 2, lambda_clutter=float(N_CLUTTER),
+                                clutter_area=(2 * HALF) ** 2)
+    zx, zy = _scan(rng, pos, 500.0, N_CLUTTER, HALF)
+    grid, st, _ = _strata_at(lik, zx, zy, pos)
+    ref = superposition_terms(np.column_stack([zx, zy]), pos, lik.lambda_targets, lik.meas_covs,
+                              lik.lambda_clutter / lik.clutter_area)
+    orig = grid.order
+    for t in range(2):
+        own = set(np.flatnonzero(ref.weights[:, t] > 0.5))
+        rows = set(orig[st.idx[st.lo[t]:st.lo[t + 1]]])
+        exact = set(orig[st.exact[st.exact_lo[t]:st.exact_lo[t + 1]]])
+        dropped = set(orig[st.drop[st.drop_lo[t]:st.drop_lo[t + 1]]])
+        other = set(np.flatnonzero(ref.weights[:, 1 - t] > 0.5))
+        assert len(own & rows) > 0.7 * len(own)
+        assert len(other & exact) < 0.25 * len(other) and len(other & dropped) > 0
 
 
 def test_every_subsampled_residual_lies_within_the_range_bound():
@@ -206,15 +240,16 @@ def _in_disc(rng, n):
     return np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
 
 
-def test_without_clutter_every_point_is_exact_and_the_chain_is_delayed_acceptances():
-    # No clutter: every target's share matters everywhere (no cut-off, no influence radius),
-    # so every second stage sums its points exactly, in the order delayed acceptance does:
-    # the same chain, bit for bit.
+def test_without_clutter_overlapping_targets_sum_every_point_and_chain_as_delayed_acceptance():
+    # No clutter and three targets 3 sds apart: at every point each target's share exceeds
+    # INFLUENCE times the others' (their ratio is at least e^-22 at 60 points a target), so
+    # every point is shared and every second stage sums its points exactly, in the order
+    # delayed acceptance does: the same chain, bit for bit.
     rng = np.random.default_rng(3)
     lik = MultiTargetLikelihood([RATE] * 3, lambda_clutter=0.0, clutter_area=(2 * HALF) ** 2)
-    zx, zy = _scan(rng, POSITIONS, RATE, 0, HALF)
+    zx, zy = _scan(rng, TRIANGLE, RATE, 0, HALF)
     rec = lik.scan_record(zx, zy)
-    prev = _prev(np.random.default_rng(1), np.column_stack([POSITIONS, np.zeros((3, 2))]), 400)
+    prev = _prev(np.random.default_rng(1), np.column_stack([TRIANGLE, np.zeros((3, 2))]), 400)
     chain = _chain(300, 75, 3)
     fast = multi_subsampled_scan(prev, zx, zy, MOTION, chain, rec, CFG._replace(guard=0.5),
                                  np.random.default_rng(2))

@@ -200,6 +200,9 @@ class Walk(NamedTuple):
         ``A x_{k-1}`` of the refined block.
     work : (4,) float64
         Scratch.
+    last : (1,) int64
+        The block the last multi-target proposal wrote (-1: possibly every block):
+        ``xs`` equals ``x`` elsewhere (:func:`smcmc.kernels.multitarget.propose_move`).
     """
 
     x: np.ndarray
@@ -208,6 +211,7 @@ class Walk(NamedTuple):
     xprev_s: np.ndarray
     pred: np.ndarray
     work: np.ndarray
+    last: np.ndarray
 
 
 @njit(inline="always")
@@ -215,7 +219,7 @@ def new_walk(n_targets: int) -> Walk:
     """Fresh (uninitialised) buffers of a :class:`Walk` with ``n_targets`` blocks."""
     return Walk(
         np.empty((n_targets, 4)), np.empty((n_targets, 4)), np.empty((n_targets, 4)),
-        np.empty((n_targets, 4)), np.empty(4), np.empty(4),
+        np.empty((n_targets, 4)), np.empty(4), np.empty(4), np.full(1, -1, dtype=np.int64),
     )
 
 

@@ -229,9 +229,11 @@ def mode_search(rec: Targets, grid, cache: Cache, prev: np.ndarray, motion: Moti
 
 @njit(inline="always")
 def _surrogate_change(kind: int, t: int, g: np.ndarray, hess: np.ndarray, d: np.ndarray,
-                      dn: np.ndarray) -> float:
+                      dn: np.ndarray, nb_lo: np.ndarray, nb: np.ndarray) -> float:
     """``L~(p') - L~(p)`` for the deviations ``d`` (current) and ``dn`` (proposal) from the
-    expansion point, both (2K,): the move's block only, or all of them."""
+    expansion point, both (2K,): the move's block only, or all of them. A one-target move's
+    cross terms are summed over ``t``'s neighbours (:func:`neighbours`) in the order of the
+    blocks: the other cross blocks are 0, so the sum is the full one's, bit for bit."""
     k2 = d.shape[0]
     if is_all_block(kind):
         out = 0.0
@@ -246,10 +248,56 @@ def _surrogate_change(kind: int, t: int, g: np.ndarray, hess: np.ndarray, d: np.
     out += 0.5 * (hess[a0, a0] * (dn[a0] ** 2 - d[a0] ** 2)
                   + 2.0 * hess[a0, a0 + 1] * (dn[a0] * dn[a0 + 1] - d[a0] * d[a0 + 1])
                   + hess[a0 + 1, a0 + 1] * (dn[a0 + 1] ** 2 - d[a0 + 1] ** 2))
-    for b in range(k2):
-        if b // 2 != t:
+    for j in range(nb_lo[t], nb_lo[t + 1]):
+        for b in range(2 * nb[j], 2 * nb[j] + 2):
             out += (e0 * hess[a0, b] + e1 * hess[a0 + 1, b]) * d[b]
     return out
+
+
+@njit(inline="always")
+def neighbours(hess: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each target's neighbours, the blocks ``s != t`` whose cross block ``H_ts`` (2, 2) of
+    ``hess`` (2K, 2K) has an entry other than 0, in increasing order: ``nb[nb_lo[t]:nb_lo[t +
+    1]]``. They are the targets within two cut-off radii."""
+    k = hess.shape[0] // 2
+    nb_lo = np.zeros(k + 1, dtype=np.int64)
+    nb = np.empty(max(k * (k - 1), 1), dtype=np.int64)
+    n = 0
+    for t in range(k):
+        for s in range(k):
+            if s != t and (hess[2 * t, 2 * s] != 0.0 or hess[2 * t, 2 * s + 1] != 0.0
+                           or hess[2 * t + 1, 2 * s] != 0.0
+                           or hess[2 * t + 1, 2 * s + 1] != 0.0):
+                nb[n] = s
+                n += 1
+        nb_lo[t + 1] = n
+    return nb_lo, nb[:n]
+
+
+@njit(inline="always")
+def proposal_deviations(kind: int, t: int, h: np.ndarray, xs: np.ndarray, pos: np.ndarray,
+                        d: np.ndarray, dn: np.ndarray, last: np.ndarray) -> None:
+    """Fill ``dn`` (2K,) with the proposal ``xs``'s deviations from the expansion point ``pos``.
+    ``dn`` equals ``d`` but at the blocks the last call wrote (``last[0]``: a block, -1: every
+    block), which are reset first, so a one-target move costs O(1), not O(K)."""
+    k = pos.shape[0]
+    b0, b1 = (0, k) if last[0] < 0 else (last[0], last[0] + 1)
+    for b in range(b0, b1):
+        dn[2 * b], dn[2 * b + 1] = d[2 * b], d[2 * b + 1]
+    b0, b1 = (0, k) if is_all_block(kind) else (t, t + 1)
+    for b in range(b0, b1):
+        q0, q1 = block_position(h, xs, b)
+        dn[2 * b], dn[2 * b + 1] = q0 - pos[b, 0], q1 - pos[b, 1]
+    last[0] = -1 if is_all_block(kind) else t
+
+
+@njit(inline="always")
+def accept_deviations(kind: int, t: int, d: np.ndarray, dn: np.ndarray) -> None:
+    """The accepted proposal's deviations become the state's: ``dn`` equals ``d`` but at the
+    moved blocks (:func:`proposal_deviations`)."""
+    b0, b1 = (0, d.shape[0] // 2) if is_all_block(kind) else (t, t + 1)
+    for b in range(2 * b0, 2 * b1):
+        d[b] = dn[b]
 
 
 @njit(inline="always")
@@ -257,8 +305,9 @@ def screen_start(prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motio
                  guard: float, tol: float, walk, rng) -> tuple:
     """A screened scan's start (module docstring): the grid and the cache, the mode search from
     the predicted positions (``tol`` as :func:`mode_search`'s), the chain's start there, the
-    surrogate's gradient and Hessian blocks at the mode and the guard's first criterion.
-    Returns ``(grid, cache, pos, g, hess, guarded, evaluations)``."""
+    surrogate's gradient and Hessian blocks at the mode, the targets' neighbours
+    (:func:`neighbours`) and the guard's first criterion. Returns ``(grid, cache, pos, g, hess,
+    nb_lo, nb, guarded, evaluations)``."""
     k = prev.shape[1]
     # The search starts at the predicted positions: the chain's cache is built there first.
     start = np.empty((k, 4))
@@ -283,7 +332,8 @@ def screen_start(prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motio
         for t in range(k):
             if mass[t] < GUARD_MIN_TARGET:
                 guarded[t] = 1
-    return grid, cache, pos, g, hess, guarded, evaluations
+    nb_lo, nb = neighbours(hess)
+    return grid, cache, pos, g, hess, nb_lo, nb, guarded, evaluations
 
 
 @njit(cache=True)
@@ -314,7 +364,7 @@ def multi_delayed_scan(
     accepted = np.zeros(n_moves, dtype=np.int64)
     screened = np.zeros(n_moves, dtype=np.int64)
     walk = new_walk(k)
-    grid, cache, pos, g, hess, guarded, evaluations = screen_start(
+    grid, cache, pos, g, hess, nb_lo, nb, guarded, evaluations = screen_start(
         prev, zx, zy, motion, rec, guard, 0.0, walk, rng
     )
     passed_t = np.zeros(k, dtype=np.int64)
@@ -325,6 +375,7 @@ def multi_delayed_scan(
     half = n_burn // 2
     d = np.zeros(2 * k)
     dn = np.zeros(2 * k)
+    dlast = np.full(1, -1, dtype=np.int64)
     gen = 0
     corrected = 0
     screen_accepted = 0
@@ -348,15 +399,11 @@ def multi_delayed_scan(
                     commit_move(grid, cache, kind, t, n)
                     accept_move(kind, t, walk)
                     _deviations(walk.x, h, pos, d)
+                    dlast[0] = -1
                     accepted[mv] += 1
                 continue
-            for b in range(k):
-                if is_all_block(kind) or b == t:
-                    q0, q1 = block_position(h, walk.xs, b)
-                    dn[2 * b], dn[2 * b + 1] = q0 - pos[b, 0], q1 - pos[b, 1]
-                else:
-                    dn[2 * b], dn[2 * b + 1] = d[2 * b], d[2 * b + 1]
-            approx = _surrogate_change(kind, t, g, hess, d, dn)
+            proposal_deviations(kind, t, h, walk.xs, pos, d, dn, dlast)
+            approx = _surrogate_change(kind, t, g, hess, d, dn, nb_lo, nb)
             if not approx > threshold:
                 continue
             screened[mv] += 1
@@ -373,8 +420,7 @@ def multi_delayed_scan(
                 screen_accepted += 1
                 commit_move(grid, cache, kind, t, n)
                 accept_move(kind, t, walk)
-                for b in range(2 * k):
-                    d[b] = dn[b]
+                accept_deviations(kind, t, d, dn)
                 accepted[mv] += 1
         if it >= n_burn:
             keep(kept, it - n_burn, walk.x)

@@ -57,7 +57,13 @@ from numba import njit
 from smcmc.kernels.grid import cell_span
 from smcmc.kernels.likelihood import mixture_point_bound
 from smcmc.kernels.moves import Chain, Motion, block_position, keep, new_walk
-from smcmc.kernels.multidelayed import _deviations, _surrogate_change, screen_start
+from smcmc.kernels.multidelayed import (
+    _deviations,
+    _surrogate_change,
+    accept_deviations,
+    proposal_deviations,
+    screen_start,
+)
 from smcmc.kernels.multitarget import (
     CANCEL,
     Cache,
@@ -151,7 +157,9 @@ class Strata(NamedTuple):
     ``sums[t]`` holds the column sums of the rows' proxy numbers, ``row_bound`` each row's
     ``T_i`` and ``bound[t]`` the segment's largest, ``ball[t]`` the ball's radius (``inf``: no
     ball, the target reaches every point) and ``sched_lo``, ``ends``, ``logs`` each segment's
-    look schedule (:func:`~smcmc.kernels.subsample.look_schedule`)."""
+    look schedule (:func:`~smcmc.kernels.subsample.look_schedule`). Target ``t``'s dropped
+    points are ``drop[drop_lo[t]:drop_lo[t + 1]]`` and ``slack[t]`` bounds what its subsampled
+    decisions neglect beyond the solo rows' :data:`INFLUENCE` (module docstring)."""
 
     exact_lo: np.ndarray
     exact: np.ndarray
@@ -170,6 +178,9 @@ class Strata(NamedTuple):
     sched_lo: np.ndarray
     ends: np.ndarray
     logs: np.ndarray
+    drop_lo: np.ndarray
+    drop: np.ndarray
+    slack: np.ndarray
 
 
 @njit(inline="always")
@@ -196,6 +207,20 @@ def _within(zx: float, zy: float, e0: float, e1: float, reach: float) -> bool:
     return (zx - e0) ** 2 + (zy - e1) ** 2 <= reach * reach
 
 
+@njit(inline="always")
+def _share_range(rec: Targets, t: int, dx: float, dy: float, rho: float) -> tuple[float, float]:
+    """The largest and smallest share of target ``t`` at a point ``(dx, dy)`` from its
+    expansion point, the target anywhere in its ball of Mahalanobis radius ``rho`` (``inf``:
+    anywhere), as :func:`~smcmc.kernels.targets.share` with its cut-off."""
+    q = rec.prec[t, 0] * dx * dx + 2.0 * rec.prec[t, 1] * dx * dy + rec.prec[t, 2] * dy * dy
+    d = math.sqrt(max(q, 0.0))
+    near = max(d - rho, 0.0) ** 2
+    far = (d + rho) ** 2
+    hi = rec.a[t] * math.exp(-0.5 * near) if near <= rec.cut2[t] else 0.0
+    lo = rec.a[t] * math.exp(-0.5 * far) if far <= rec.cut2[t] else 0.0
+    return hi, lo
+
+
 @njit(cache=True)
 def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.ndarray,
                  active: np.ndarray, cfg: SubConfig) -> Strata:
@@ -204,46 +229,59 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
     k, m = pos.shape[0], cache.zx.shape[0]
     ball = np.empty(k)
     reach = np.empty(k)
-    influence = np.empty(k)
-    c_min = math.inf
-    for p in range(m):
-        c_min = min(c_min, cache.c[p])
+    rho = np.empty(k)
     for t in range(k):
         ball[t] = _ball(hess, t)
         reach[t] = rec.radius[t] + ball[t]
-        influence[t] = min(_influence_radius(rec, t, c_min, k) + ball[t], reach[t])
-    count = np.zeros(m, dtype=np.int64)
+        _, lam_max = _eigenvalues(rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2])
+        rho[t] = ball[t] * math.sqrt(lam_max)  # the ball's radius in t's Mahalanobis metric
+    # Per point, the sums over the targets of their largest and smallest shares there.
+    vmax = np.zeros(m)
+    vmin = np.zeros(m)
     for t in range(k):
-        i0, i1, j0, j1 = cell_span(grid, pos[t, 0], pos[t, 1], influence[t])
+        i0, i1, j0, j1 = cell_span(grid, pos[t, 0], pos[t, 1], reach[t])
         for iy in range(j0, j1 + 1):
             for ix in range(i0, i1 + 1):
                 cj = iy * grid.nx + ix
                 for p in range(grid.start[cj], grid.start[cj + 1]):
-                    if _within(cache.zx[p], cache.zy[p], pos[t, 0], pos[t, 1], influence[t]):
-                        count[p] += 1
-    # Per target its members, then its exact stratum and subsampled rows; then all in one.
+                    if _within(cache.zx[p], cache.zy[p], pos[t, 0], pos[t, 1], reach[t]):
+                        hi, lo_ = _share_range(rec, t, cache.zx[p] - pos[t, 0],
+                                               cache.zy[p] - pos[t, 1], rho[t])
+                        vmax[p] += hi
+                        vmin[p] += lo_
+    # Per target its members and their class: dropped, shared (exact) or solo.
     exact_lo = np.zeros(k + 1, dtype=np.int64)
     lo = np.zeros(k + 1, dtype=np.int64)
+    drop_lo = np.zeros(k + 1, dtype=np.int64)
     members = np.empty(m, dtype=np.int64)
     tb = np.empty(m)
+    low = np.empty(m)
+    owner = np.full(m, -1, dtype=np.int64)
+    dropped_max = np.zeros(m)  # sum of the largest shares of the targets that drop the point
     exact_parts = []
+    exact_low = []
     row_parts = []
     bound_parts = []
+    drop_parts = []
     bound = np.zeros(k)
+    slack = np.zeros(k)
     for t in range(k):
         if not (active[t] and math.isfinite(ball[t])):
             exact_parts.append(np.empty(0, dtype=np.int64))
+            exact_low.append(np.empty(0))
             row_parts.append(np.empty(0, dtype=np.int64))
             bound_parts.append(np.empty(0))
+            drop_parts.append(np.empty(0, dtype=np.int64))
             continue
         p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
         _, lam_max = _eigenvalues(p00, p01, p11)
-        rho = ball[t] * math.sqrt(lam_max)
         scale = lam_max**1.5
         log_a = math.log(rec.a[t])
         n = 0
+        n_drop = 0
         n_shared = 0
         t_max = 0.0
+        dr = np.empty(m, dtype=np.int64)
         i0, i1, j0, j1 = cell_span(grid, pos[t, 0], pos[t, 1], reach[t])
         for iy in range(j0, j1 + 1):
             for ix in range(i0, i1 + 1):
@@ -251,17 +289,30 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
                 for p in range(grid.start[cj], grid.start[cj + 1]):
                     if not _within(cache.zx[p], cache.zy[p], pos[t, 0], pos[t, 1], reach[t]):
                         continue
+                    dx, dy = cache.zx[p] - pos[t, 0], cache.zy[p] - pos[t, 1]
+                    hi, lo_ = _share_range(rec, t, dx, dy, rho[t])
+                    c = cache.c[p]
+                    # The sums less t's own, with a margin for their rounding.
+                    margin = 4.0 * k * 2.0**-52 * vmax[p]
+                    others_max = max(vmax[p] - hi, 0.0) + margin
+                    others_min = max(vmin[p] - lo_ - margin, 0.0)
+                    if hi <= INFLUENCE * (c + others_min):
+                        # t's share is negligible against the rest of the intensity there.
+                        if hi > 0.0:
+                            slack[t] += hi / (c + others_min)
+                            dropped_max[p] += hi
+                        dr[n_drop] = p
+                        n_drop += 1
+                        continue
                     members[n] = p
-                    mine = _within(cache.zx[p], cache.zy[p], pos[t, 0], pos[t, 1], influence[t])
-                    if count[p] - (1 if mine else 0) >= 1:
+                    low[n] = lo_
+                    if others_max > INFLUENCE * (c + lo_) or owner[p] >= 0:
                         tb[n] = math.inf  # shared: always summed exactly
                         n_shared += 1
                     else:
-                        dx, dy = cache.zx[p] - pos[t, 0], cache.zy[p] - pos[t, 1]
                         d = math.sqrt(p00 * dx * dx + 2.0 * p01 * dx * dy + p11 * dy * dy)
-                        c = cache.c[p]
                         log_kappa = math.log(c) - log_a if c > 0.0 else -math.inf
-                        tb[n] = mixture_point_bound(d, rho, scale, log_kappa)
+                        tb[n] = mixture_point_bound(d, rho[t], scale, log_kappa)
                         t_max = max(t_max, tb[n])
                     n += 1
         cut = _strata_cut(tb[:n], t_max, n - n_shared) if cfg.strata else math.inf
@@ -270,6 +321,7 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
             if _summed(tb[j], cut):
                 n_exact += 1
         ex = np.empty(n_exact, dtype=np.int64)
+        exl = np.empty(n_exact)
         rw = np.empty(n - n_exact, dtype=np.int64)
         rb = np.empty(n - n_exact)
         a_, b_ = 0, 0
@@ -277,26 +329,41 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
         for j in range(n):
             if _summed(tb[j], cut):
                 ex[a_] = members[j]
+                exl[a_] = low[j]
                 a_ += 1
             else:
                 rw[b_] = members[j]
                 rb[b_] = tb[j]
+                owner[members[j]] = t
                 b_ += 1
                 rest = max(rest, tb[j])
         bound[t] = rest
         exact_parts.append(ex)
+        exact_low.append(exl)
         row_parts.append(rw)
         bound_parts.append(rb)
+        drop_parts.append(dr[:n_drop].copy())
+    # A point of E_t that another target drops may hold that target's stale share
+    # (module docstring): bound what it can do to t's terms.
+    for t in range(k):
+        ex, exl = exact_parts[t], exact_low[t]
+        for j in range(ex.shape[0]):
+            p = ex[j]
+            if dropped_max[p] > 0.0:
+                slack[t] += dropped_max[p] / (cache.c[p] + max(vmin[p] - exl[j], 0.0))
     for t in range(k):
         exact_lo[t + 1] = exact_lo[t] + exact_parts[t].shape[0]
         lo[t + 1] = lo[t] + row_parts[t].shape[0]
+        drop_lo[t + 1] = drop_lo[t] + drop_parts[t].shape[0]
     exact_all = np.empty(exact_lo[k], dtype=np.int64)
     rows_idx = np.empty(lo[k], dtype=np.int64)
     row_bound = np.empty(lo[k])
+    drop_all = np.empty(drop_lo[k], dtype=np.int64)
     for t in range(k):
         exact_all[exact_lo[t]:exact_lo[t + 1]] = exact_parts[t]
         rows_idx[lo[t]:lo[t + 1]] = row_parts[t]
         row_bound[lo[t]:lo[t + 1]] = bound_parts[t]
+        drop_all[drop_lo[t]:drop_lo[t + 1]] = drop_parts[t]
     nr = lo[k]
     rows = np.empty((nr, ROW_WIDTH))
     sums = np.zeros((k, 5))
@@ -334,23 +401,9 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
         all_logs[sched_lo[t]:sched_lo[t + 1]] = log_parts[t]
     perm = np.arange(nr)
     stamp = np.full(nr, -1, dtype=np.int64)
-    owner = np.full(m, -1, dtype=np.int64)
-    for t in range(k):
-        for r in range(lo[t], lo[t + 1]):
-            owner[rows_idx[r]] = t
     return Strata(exact_lo, exact_all, lo, rows, rows_idx, np.empty(nr), np.empty(nr), stamp,
-                  perm, owner, sums, row_bound, bound, ball, sched_lo, all_ends, all_logs)
-
-
-@njit(inline="always")
-def _influence_radius(rec: Targets, t: int, c_min: float, k: int) -> float:
-    """The Euclidean distance beyond which target ``t``'s share is below ``INFLUENCE c_min /
-    K``: ``q > 2 log(a_t K / (INFLUENCE c_min))``; ``inf`` without clutter."""
-    if not c_min > 0.0:
-        return math.inf
-    q = 2.0 * (math.log(rec.a[t]) + math.log(k) - math.log(INFLUENCE) - math.log(c_min))
-    lam_min, _ = _eigenvalues(rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2])
-    return math.sqrt(max(q, 0.0) / lam_min)
+                  perm, owner, sums, row_bound, bound, ball, sched_lo, all_ends, all_logs,
+                  drop_lo, drop_all, slack)
 
 
 @njit(inline="always")
@@ -450,19 +503,24 @@ def _commit_exact(cache: Cache, t: int, exact: np.ndarray, a: int, b: int) -> No
 
 @njit(inline="always")
 def _refresh(rec: Targets, cache: Cache, st: Strata, t: int, c0: float, c1: float) -> int:
-    """Bring target ``t``'s solo entries of the intensity cache to its position ``(c0, c1)``.
-    Returns the logarithms computed."""
-    u = cache.u
+    """Bring target ``t``'s entries of the intensity cache at its rows and dropped points to its
+    position ``(c0, c1)``. Returns the logarithms computed."""
     for r in range(st.lo[t], st.lo[t + 1]):
-        p = st.idx[r]
-        w = share(rec, t, cache.zx[p] - c0, cache.zy[p] - c1)
-        u[t, p] = w
-        v = cache.c[p]
-        for q in range(u.shape[0]):
-            v += u[q, p]
-        cache.s[p] = v
-        cache.log_s[p] = np.log(v)
-    return st.lo[t + 1] - st.lo[t]
+        _refresh_point(rec, cache, t, st.idx[r], c0, c1)
+    for j in range(st.drop_lo[t], st.drop_lo[t + 1]):
+        _refresh_point(rec, cache, t, st.drop[j], c0, c1)
+    return st.lo[t + 1] - st.lo[t] + st.drop_lo[t + 1] - st.drop_lo[t]
+
+
+@njit(inline="always")
+def _refresh_point(rec: Targets, cache: Cache, t: int, p: int, c0: float, c1: float) -> None:
+    u = cache.u
+    u[t, p] = share(rec, t, cache.zx[p] - c0, cache.zy[p] - c1)
+    v = cache.c[p]
+    for q in range(u.shape[0]):
+        v += u[q, p]
+    cache.s[p] = v
+    cache.log_s[p] = np.log(v)
 
 
 @njit(inline="always")
@@ -490,7 +548,9 @@ def _subsample(rec: Targets, st: Strata, t: int, gen: int, c0: float, c1: float,
                cursor: np.ndarray, rbuf: np.ndarray, rng) -> tuple[bool, int, int]:
     """Adaptive subsampling of ``R_t`` (Algorithm 3): is ``mean_i r_i > psi``? Draws without
     replacement in the segment's scheduled batches and stops at the first look whose empirical
-    Bernstein half-width separates the running mean from ``psi``, or when every row is drawn.
+    Bernstein half-width, widened by what the rows' terms neglect (:data:`INFLUENCE` and
+    ``slack[t]`` over the rows), separates the running mean from ``psi``, or when every row is
+    drawn.
     The proposal's terms go to ``st.prop`` in draw order. Returns the verdict, the rows drawn
     and the logarithms computed."""
     a = st.lo[t]
@@ -498,6 +558,7 @@ def _subsample(rec: Targets, st: Strata, t: int, gen: int, c0: float, c1: float,
     s0 = st.sched_lo[t]
     perm, rows, cur, stamp, prop = st.perm, st.rows, st.cur, st.stamp, st.prop
     c_0, c_1, c_2, c_3, c_4 = coef[0], coef[1], coef[2], coef[3], coef[4]
+    neglected = INFLUENCE + st.slack[t] / m
     s = 0
     w = 0
     mean = 0.0
@@ -536,7 +597,7 @@ def _subsample(rec: Targets, st: Strata, t: int, gen: int, c0: float, c1: float,
         lg = st.logs[s0 + w]
         half = math.sqrt(2.0 * var * lg / s) + 3.0 * rng_bound * lg / s
         gap = mean - psi
-        if abs(gap) >= half + INFLUENCE or s == m:
+        if abs(gap) >= half + neglected or s == m:
             return gap > 0.0, s, evaluations
         w += 1
 
@@ -572,7 +633,7 @@ def multi_subsampled_scan(
     accepted = np.zeros(n_moves, dtype=np.int64)
     screened = np.zeros(n_moves, dtype=np.int64)
     walk = new_walk(k)
-    grid, cache, pos, g, hess, guarded, evaluations = screen_start(
+    grid, cache, pos, g, hess, nb_lo, nb, guarded, evaluations = screen_start(
         prev, zx, zy, motion, rec, cfg.guard, MODE_TOL, walk, rng
     )
     active = guarded == 0
@@ -603,6 +664,7 @@ def multi_subsampled_scan(
     half = n_burn // 2
     d = np.zeros(2 * k)
     dn = np.zeros(2 * k)
+    dlast = np.full(1, -1, dtype=np.int64)
     _deviations(walk.x, h, pos, d)
     gen = 0
     corrected = 0
@@ -624,13 +686,8 @@ def multi_subsampled_scan(
             approx = 0.0
             log_u2 = 0.0
             if screen:
-                for b in range(k):
-                    if is_all_block(kind) or b == t:
-                        q0, q1 = block_position(h, walk.xs, b)
-                        dn[2 * b], dn[2 * b + 1] = q0 - pos[b, 0], q1 - pos[b, 1]
-                    else:
-                        dn[2 * b], dn[2 * b + 1] = d[2 * b], d[2 * b + 1]
-                approx = _surrogate_change(kind, t, g, hess, d, dn)
+                proposal_deviations(kind, t, h, walk.xs, pos, d, dn, dlast)
+                approx = _surrogate_change(kind, t, g, hess, d, dn, nb_lo, nb)
                 if not approx > threshold:
                     continue
                 screened[mv] += 1
@@ -690,8 +747,7 @@ def multi_subsampled_scan(
                     if n_sub == 0:
                         synced[t] = tgen[t]  # no rows: every entry of t is committed
                     accept_move(kind, t, walk)
-                    for b in range(2 * k):
-                        d[b] = dn[b]
+                    accept_deviations(kind, t, d, dn)
                     accepted[mv] += 1
                 continue
             # The exact indexed ratio: its cache entries must be current.
@@ -712,6 +768,7 @@ def multi_subsampled_scan(
                 commit_move(grid, cache, kind, t, n)
                 accept_move(kind, t, walk)
                 _deviations(walk.x, h, pos, d)
+                dlast[0] = -1
                 accepted[mv] += 1
                 for q in range(k):
                     if is_all_block(kind) or q == t:

@@ -305,13 +305,19 @@ def propose_move(kind: int, t: int, prev: np.ndarray, motion: Motion, chol_prop:
     """Draw one move's proposal into ``walk.xs`` (and ``walk.xprev_s``) and return its threshold
     ``log u`` (plus a refinement's prior terms), as :func:`smcmc.kernels.moves.propose`."""
     x, xs, work = walk.x, walk.xs, walk.work
+    last = walk.last[0]
     if is_all_block(kind):
         draw_all(prev, motion, rng, kind == MOVE_JOINT_MARGINAL, walk.xprev_s, xs, work)
+        walk.last[0] = -1
         return np.log(rng.random())
-    for b in range(x.shape[0]):
+    # The other blocks are the state's: only those the last proposal wrote need copying, so
+    # a one-target move costs O(1), not O(K).
+    b0, b1 = (0, x.shape[0]) if last < 0 else (last, last + 1)
+    for b in range(b0, b1):
         if b != t:
             for r in range(4):
                 xs[b, r] = x[b, r]
+    walk.last[0] = t
     if kind == MOVE_REFINE:
         predict_block(motion.a, walk.xprev, t, walk.pred)
         for r in range(4):
