@@ -104,6 +104,16 @@ def _expansion_block(rec: Targets, grid, cache: Cache, pos: np.ndarray, t: int,
     n = union_cells(grid, pos[t, 0], pos[t, 1], pos[t, 0], pos[t, 1], rec.radius[t], cells)
     p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
     visited = 0
+    # The targets whose shares can meet t's: within the two cut-off radii (beyond, one of the
+    # shares is 0 at every point). In increasing order, as the sums over all of them.
+    near = np.empty(k, dtype=np.int64)
+    n_near = 0
+    if cross:
+        for s in range(k):
+            reach = (rec.radius[t] + rec.radius[s]) * (1.0 + 1e-9)
+            if s != t and (pos[s, 0] - pos[t, 0]) ** 2 + (pos[s, 1] - pos[t, 1]) ** 2 <= reach**2:
+                near[n_near] = s
+                n_near += 1
     for ci in range(n):
         j = cells[ci]
         lo, hi = grid.start[j], grid.start[j + 1]
@@ -125,9 +135,10 @@ def _expansion_block(rec: Targets, grid, cache: Cache, pos: np.ndarray, t: int,
             hess[a + 1, a] += b * gy * gx - w * p01
             hess[a + 1, a + 1] += b * gy * gy - w * p11
             if cross:
-                for s in range(k):
+                for j in range(n_near):
+                    s = near[j]
                     us = cache.u[s, p]
-                    if s == t or us == 0.0:
+                    if us == 0.0:
                         continue
                     ws = us / cache.s[p]
                     ex, ey = cache.zx[p] - pos[s, 0], cache.zy[p] - pos[s, 1]

@@ -55,7 +55,6 @@ import numpy as np
 from numba import njit
 
 from smcmc.kernels.grid import cell_span
-from smcmc.kernels.likelihood import mixture_point_bound
 from smcmc.kernels.moves import Chain, Motion, block_position, keep, new_walk
 from smcmc.kernels.multidelayed import (
     _deviations,
@@ -235,11 +234,22 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
         reach[t] = rec.radius[t] + ball[t]
         _, lam_max = _eigenvalues(rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2])
         rho[t] = ball[t] * math.sqrt(lam_max)  # the ball's radius in t's Mahalanobis metric
-    # Per point, the sums over the targets of their largest and smallest shares there.
+    # Per point, the sums over the targets of their largest and smallest shares there; each
+    # target's ranges are kept, in the order its members are visited, for the classes below.
     vmax = np.zeros(m)
     vmin = np.zeros(m)
+    base = np.zeros(k + 1, dtype=np.int64)
     for t in range(k):
         i0, i1, j0, j1 = cell_span(grid, pos[t, 0], pos[t, 1], reach[t])
+        n = 0
+        for iy in range(j0, j1 + 1):
+            n += grid.start[iy * grid.nx + i1 + 1] - grid.start[iy * grid.nx + i0]
+        base[t + 1] = base[t] + n
+    share_hi = np.empty(base[k])
+    share_lo = np.empty(base[k])
+    for t in range(k):
+        i0, i1, j0, j1 = cell_span(grid, pos[t, 0], pos[t, 1], reach[t])
+        n = base[t]
         for iy in range(j0, j1 + 1):
             for ix in range(i0, i1 + 1):
                 cj = iy * grid.nx + ix
@@ -247,6 +257,8 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
                     if _within(cache.zx[p], cache.zy[p], pos[t, 0], pos[t, 1], reach[t]):
                         hi, lo_ = _share_range(rec, t, cache.zx[p] - pos[t, 0],
                                                cache.zy[p] - pos[t, 1], rho[t])
+                        share_hi[n], share_lo[n] = hi, lo_
+                        n += 1
                         vmax[p] += hi
                         vmin[p] += lo_
     # Per target its members and their class: dropped, shared (exact) or solo.
@@ -276,8 +288,8 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
         p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
         _, lam_max = _eigenvalues(p00, p01, p11)
         scale = lam_max**1.5
-        log_a = math.log(rec.a[t])
         n = 0
+        visit = base[t]
         n_drop = 0
         n_shared = 0
         t_max = 0.0
@@ -290,7 +302,8 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
                     if not _within(cache.zx[p], cache.zy[p], pos[t, 0], pos[t, 1], reach[t]):
                         continue
                     dx, dy = cache.zx[p] - pos[t, 0], cache.zy[p] - pos[t, 1]
-                    hi, lo_ = _share_range(rec, t, dx, dy, rho[t])
+                    hi, lo_ = share_hi[visit], share_lo[visit]
+                    visit += 1
                     c = cache.c[p]
                     # The sums less t's own, with a margin for their rounding.
                     margin = 4.0 * k * 2.0**-52 * vmax[p]
@@ -311,8 +324,7 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
                         n_shared += 1
                     else:
                         d = math.sqrt(p00 * dx * dx + 2.0 * p01 * dx * dy + p11 * dy * dy)
-                        log_kappa = math.log(c) - log_a if c > 0.0 else -math.inf
-                        tb[n] = mixture_point_bound(d, rho[t], scale, log_kappa)
+                        tb[n] = _solo_bound(d + rho[t], scale, hi, lo_, c)
                         t_max = max(t_max, tb[n])
                     n += 1
         cut = _strata_cut(tb[:n], t_max, n - n_shared) if cfg.strata else math.inf
@@ -404,6 +416,17 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
     return Strata(exact_lo, exact_all, lo, rows, rows_idx, np.empty(nr), np.empty(nr), stamp,
                   perm, owner, sums, row_bound, bound, ball, sched_lo, all_ends, all_logs,
                   drop_lo, drop_all, slack)
+
+
+@njit(inline="always")
+def _solo_bound(far: float, scale: float, hi: float, lo: float, c: float) -> float:
+    """:func:`~smcmc.kernels.likelihood.mixture_point_bound` from the share's range over the
+    ball, ``hi`` and ``lo`` (:func:`_share_range`), and ``far``, the largest whitened distance:
+    its weights are ``hi / (c + hi)`` and ``lo / (c + lo)``, with the cut-off's zeros (where
+    the share is 0 throughout the ball the term is constant)."""
+    if not c > 0.0:
+        return 0.0  # no clutter: log u_t is quadratic in the position
+    return scale * min(hi / (c + hi), c / (c + lo)) * far * (3.0 + far * far)
 
 
 @njit(inline="always")

@@ -126,12 +126,17 @@ def start_cache(rec: Targets, zx: np.ndarray, zy: np.ndarray, grid, x: np.ndarra
         cache.s[p] = cache.c[p]
     for t in range(k):
         p0, p1 = block_position(h, x, t)
+        p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
         i0, i1, j0, j1 = cell_span(grid, p0, p1, rec.radius[t])
         for iy in range(j0, j1 + 1):
             for p in range(grid.start[iy * grid.nx + i0], grid.start[iy * grid.nx + i1 + 1]):
-                w = share(rec, t, cache.zx[p] - p0, cache.zy[p] - p1)
-                cache.u[t, p] = w
-                cache.s[p] += w
+                # share(), its exp taken only within the cut-off: most of the cells' points
+                # lie beyond it, and u is 0 there already.
+                dx, dy = cache.zx[p] - p0, cache.zy[p] - p1
+                if p00 * dx * dx + 2.0 * p01 * dx * dy + p11 * dy * dy <= rec.cut2[t]:
+                    w = share(rec, t, dx, dy)
+                    cache.u[t, p] = w
+                    cache.s[p] += w
     total = 0.0
     for p in range(m):
         cache.log_s[p] = np.log(cache.s[p])
@@ -168,7 +173,9 @@ def one_target_ratio(
                         v += u[r, p]
                 new_s[p] = v
         for p in range(lo, hi):
-            lg = np.log(new_s[p])
+            # Beyond the cut-off at both positions S is unchanged, bit for bit, and so is its
+            # logarithm: most points of the cells, which a disc does not fill, pay no log.
+            lg = log_cur[p] if new_s[p] == s_cur[p] else np.log(new_s[p])
             new_log[p] = lg
             ratio += lg - log_cur[p]
     return ratio, n, visited
@@ -231,7 +238,8 @@ def all_block_ratio(
                     v += share(rec, t, zx[p] - n0, zy[p] - n1)
                 new_s[p] = v
         for p in range(grid.start[j], grid.start[j + 1]):
-            lg = np.log(new_s[p])
+            # As one_target_ratio: an unchanged S keeps its logarithm.
+            lg = cache.log_s[p] if new_s[p] == s_cur[p] else np.log(new_s[p])
             cache.new_log[p] = lg
             ratio += lg - cache.log_s[p]
     return ratio, n, visited
