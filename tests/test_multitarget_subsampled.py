@@ -9,18 +9,26 @@ import pytest
 
 import smcmc
 from smcmc.kernels.grid import UNION_CELLS
-from smcmc.kernels.moves import Chain
+from smcmc.kernels.moves import MOVE_REFINE, Chain, new_walk
 from smcmc.kernels.multidelayed import _expansion_block, multi_delayed_scan
 from smcmc.kernels.multisubsampled import (
     INFLUENCE,
     RC,
     RG0,
     SubConfig,
+    _clear,
     _subsample,
+    _sync_for,
     build_strata,
     multi_subsampled_scan,
 )
-from smcmc.kernels.multitarget import multi_standard_scan, scan_grid, start_cache, target_moves
+from smcmc.kernels.multitarget import (
+    multi_standard_scan,
+    one_target_ratio,
+    scan_grid,
+    start_cache,
+    target_moves,
+)
 from smcmc.kernels.proxy import residual_range
 from smcmc.kernels.subsample import UNIFORM_BLOCK
 from smcmc.models import TrackingModel
@@ -101,7 +109,9 @@ def test_strata_split_the_surrogate_into_exact_and_one_target_rows():
         assert not set(idx) & set(exact)
         # A subsampled row is a one-target point: its proxy numbers are the superposition's
         # gradient and Hessian block of target t, and no other target shares it.
-        tol = 1e3 * INFLUENCE  # gradients of order 10 at most here, Hessians of order 100
+        eps = st.influence
+        assert eps == INFLUENCE  # delta / (8 M) is larger here
+        tol = 1e3 * eps  # gradients of order 10 at most here, Hessians of order 100
         np.testing.assert_allclose(rows[:, RG0:RG0 + 2], ref.gradients[idx, t], atol=tol)
         blk = ref.hessians[idx, 2 * t:2 * t + 2, 2 * t:2 * t + 2]
         np.testing.assert_allclose(rows[:, RG0 + 2], blk[:, 0, 0], atol=tol)
@@ -110,13 +120,17 @@ def test_strata_split_the_surrogate_into_exact_and_one_target_rows():
         dropped = orig[st.drop[st.drop_lo[t]:st.drop_lo[t + 1]]]
         assert not set(dropped) & (set(idx) | set(exact))
         others = [s for s in range(3) if s != t]
-        # The other targets' shares there stay below INFLUENCE (c_i + t's share), their weights
-        # below INFLUENCE, and the rows' one-target numbers differ from the superposition's by
-        # less than that times their scale.
-        assert np.all(ref.weights[np.ix_(idx, others)].sum(axis=1) <= INFLUENCE)
-        # At a dropped point t's own weight is below INFLUENCE; what that neglects is in slack.
-        assert np.all(ref.weights[dropped, t] <= INFLUENCE)
-        assert 0.0 <= st.slack[t] <= INFLUENCE * max(dropped.size, 1) * 10
+        # The other targets' shares there stay below eps (c_i + t's share), their weights
+        # below eps, and the rows' one-target numbers differ from the superposition's by less
+        # than that times their scale.
+        assert np.all(ref.weights[np.ix_(idx, others)].sum(axis=1) <= eps)
+        # At a dropped point t's own weight is below eps; what that neglects is in slack, and
+        # comes out of the stopping rule's delta.
+        assert np.all(ref.weights[dropped, t] <= eps)
+        assert 0.0 <= st.slack[t] <= eps * max(dropped.size, 1) * 10
+        n_rows = st.lo[t + 1] - st.lo[t]
+        np.testing.assert_allclose(st.delta[t], CFG.delta - 2 * (n_rows * eps + st.slack[t]))
+        assert st.delta[t] >= CFG.delta / 2
         # With the exact stratum and the dropped points they hold all of target t's surrogate.
         members = np.concatenate([idx, exact, dropped])
         np.testing.assert_allclose(ref.gradients[members, t].sum(axis=0), g[t], rtol=1e-9)
@@ -126,11 +140,70 @@ def test_strata_split_the_surrogate_into_exact_and_one_target_rows():
     # Targets 0 and 1 share the points between them; target 2 shares none with them.
     e0 = set(orig[st.exact[st.exact_lo[0]:st.exact_lo[1]]])
     e1 = set(orig[st.exact[st.exact_lo[1]:st.exact_lo[2]]])
-    tiny = INFLUENCE / 3
-    shared = (ref.weights[:, 0] > tiny) & (ref.weights[:, 1] > tiny)
+    shared = (ref.weights[:, 0] > st.influence) & (ref.weights[:, 1] > st.influence)
     assert shared.sum() > 50 and set(np.flatnonzero(shared)) <= e0 & e1
     # Target 2 alone: most of the points within its reach are subsampled.
     assert st.lo[3] - st.lo[2] > 2 * (st.exact_lo[3] - st.exact_lo[2])
+
+
+def test_a_target_outside_its_ball_stops_only_the_subsampling_it_can_reach():
+    # Targets 0 and 1 overlap, 2 stands 40 sds away: their reaches meet for 0 and 1 only. With
+    # 2 outside its ball but far, 0 may still subsample; with 2 brought next to 0, or with 1
+    # (coupled) outside its ball, or 0 itself outside, it may not.
+    lik, zx, zy = _three_targets()
+    pos = POSITIONS.copy()
+    _, st, _ = _strata_at(lik, zx, zy, pos)
+    rec = lik.scan_record(zx, zy)
+    assert st.coupled[0, 1] and st.coupled[1, 0] and not st.coupled[0, 2]
+    x = np.zeros((3, 4))
+    x[:, :2] = pos
+    h = MOTION.h
+    far = x.copy()
+    far[2, :2] += 5.0  # out of its ball (a fraction of a unit), still 40 units from 0
+    assert _clear(rec, st, 0, np.array([False, False, True]), pos, far, h)
+    near = x.copy()
+    near[2, :2] = pos[0] + [st.reach[0] + rec.radius[2] - 0.5, 0.0]
+    assert not _clear(rec, st, 0, np.array([False, False, True]), pos, near, h)
+    assert not _clear(rec, st, 0, np.array([False, True, False]), pos, x, h)
+    assert not _clear(rec, st, 0, np.array([True, False, False]), pos, x, h)
+
+
+def test_an_exact_ratio_refreshes_the_stale_targets_it_reads():
+    # Targets 1 and 2 have moved by subsampled accepts: their exact strata are committed, their
+    # rows' and dropped points' entries still hold their old positions. An exact ratio of 2's
+    # reads its own stale entries; after _sync_for it equals the one on a cache built afresh
+    # at the whole state, and 1, whose points 2's cells do not reach, stays stale.
+    lik, zx, zy = _three_targets()
+    pos = POSITIONS.copy()
+    rec = lik.scan_record(zx, zy)
+    grid, st, _ = _strata_at(lik, zx, zy, pos)
+    walk = new_walk(3)
+    walk.x[:] = 0.0
+    walk.x[:, :2] = pos
+    walk.x[1, :2] += [0.05, -0.04]
+    walk.x[2, :2] += [0.03, 0.06]
+    walk.xs[:] = walk.x
+    walk.xs[2, :2] += [0.04, 0.02]
+    cache, _ = start_cache(rec, zx, zy, grid, walk.x.copy(), MOTION.h)
+    for q in (1, 2):
+        stale = np.concatenate([st.idx[st.lo[q]:st.lo[q + 1]],
+                                st.drop[st.drop_lo[q]:st.drop_lo[q + 1]]])
+        d = np.column_stack([cache.zx[stale], cache.zy[stale]]) - pos[q]
+        p00, p01, p11 = rec.prec[q]
+        quad = p00 * d[:, 0] ** 2 + 2 * p01 * d[:, 0] * d[:, 1] + p11 * d[:, 1] ** 2
+        old = np.where(quad <= rec.cut2[q], rec.a[q] * np.exp(-0.5 * quad), 0.0)
+        cache.s[stale] += old - cache.u[q, stale]
+        cache.u[q, stale] = old
+        cache.log_s[stale] = np.log(cache.s[stale])
+    fresh, _ = start_cache(rec, zx, zy, grid, walk.x.copy(), MOTION.h)
+    want, _, _ = one_target_ratio(rec, grid, fresh, 2, *walk.x[2, :2], *walk.xs[2, :2])
+    stale, _, _ = one_target_ratio(rec, grid, cache, 2, *walk.x[2, :2], *walk.xs[2, :2])
+    assert abs(stale - want) > 1e-3
+    tgen, synced = np.array([0, 1, 1]), np.zeros(3, dtype=np.int64)
+    _sync_for(rec, grid, cache, st, pos, MOVE_REFINE, 2, walk, MOTION.h, tgen, synced)
+    assert list(synced) == [0, 0, 1]
+    ratio, _, _ = one_target_ratio(rec, grid, cache, 2, *walk.x[2, :2], *walk.xs[2, :2])
+    assert ratio == pytest.approx(want, rel=1e-12, abs=1e-12)
 
 
 def test_a_pair_eight_sds_apart_keeps_its_points_solo_and_drops_the_others():
@@ -242,7 +315,9 @@ def _in_disc(rng, n):
 
 def test_without_clutter_overlapping_targets_sum_every_point_and_chain_as_delayed_acceptance():
     # No clutter and three targets 3 sds apart: at every point each target's share exceeds
-    # INFLUENCE times the others' (their ratio is at least e^-22 at 60 points a target), so
+    # INFLUENCE times the others' (their ratio is e^-(3 r + 4.5) at r sds beyond a target away
+    # from the others, above 1e-6 to r = 3.1, and farther with the balls' margins; no point
+    # here lies beyond, as sampled_points == 0 checks), so
     # every point is shared and every second stage sums its points exactly, in the order
     # delayed acceptance does: the same chain, bit for bit.
     rng = np.random.default_rng(3)

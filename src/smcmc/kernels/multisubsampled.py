@@ -7,14 +7,16 @@ is accepted when ``dL - dL~ > log u``, ``dL`` the exact indexed ratio. Split ove
 points that can matter are those within reach of target ``t``: ``|z_i - p^_t| <= radius_t +
 ball_t`` (the cut-off disc's radius, :mod:`smcmc.kernels.targets`, plus the ball below); beyond
 it ``t``'s share is 0 for every position in the ball, so neither ``dl_i`` nor ``p_i`` differs
-from 0. Of the points within reach,
+from 0. Of the points within reach, with ``eps`` the scan's influence (:func:`influence`) and
+each target's shares taken over its ball (:func:`_share_range`),
 
-* a point where another target's share can exceed ``INFLUENCE c_i / K`` (that target anywhere
-  in its ball) is *shared*; the cross blocks of the surrogate live there, and it is summed
-  exactly (stratum ``E_t``);
-* every other point is *solo*: whatever the other targets do within their balls, its term as a
-  function of ``p_t`` is the one-target term ``log(c_i + u_it)`` up to the others' shares,
-  which change it by at most :data:`INFLUENCE` (added to the stopping rule's half-width), and
+* a point where ``t``'s largest share stays below ``eps`` times the smallest rest of the
+  intensity (``c_i`` and the other targets' shares) is *dropped*: ``|dl_i|`` is at most that
+  ratio, and it is not summed;
+* a point where the other targets' largest shares stay below ``eps (c_i + u_it)`` (``t``'s
+  smallest share) is *solo*: whatever the others do within their balls, its term as a
+  function of ``p_t`` is the one-target term ``log(c_i + u_it)`` up to their shares, which
+  change it by at most ``eps``, and
   its ``p_i`` is the one-target second-order proxy at ``p^_t`` (:mod:`smcmc.kernels.proxy`).
   Its residual ``r_i = dl_i - p_i`` is the difference of two Taylor remainders, so ``|r_i| <=
   T_i min((|h|^3 + |k|^3)/6, |k - h| max(|h|, |k|)^2 / 2)``
@@ -23,12 +25,24 @@ from 0. Of the points within reach,
   ball (:func:`~smcmc.kernels.likelihood.mixture_point_bound` with its ``c_i``). Solo points
   with a large ``T_i`` join ``E_t`` (strata); the rest (``R_t``) is subsampled with the
   empirical Bernstein rule of the paper's Algorithm 3 and the range ``2 max_{R_t} T_i
-  (...)``.
+  (...)``;
+* every other point is *shared*; the cross blocks of the surrogate live there, and it is
+  summed exactly (stratum ``E_t``).
 
 The sum over ``E_t`` is exact: ``sum_{E_t} (dl_i - p_i) = sum_{E_t} dl_i - dL~ + sum_{R_t} p_i``,
 the last sum from the stored column sums of ``R_t``'s proxies, so no point's cross terms are
-needed. Each decision differs from the exact one with probability at most ``delta`` (the audit
-counts the disagreements).
+needed.
+
+**What a decision neglects.** A drawn row's term is the one-target term (off by at most
+``eps``), the dropped points' ``dl_i`` are not summed, and a point of ``E_t`` that another
+target drops may hold that target's stale share (its subsampled moves do not commit there),
+which changes ``dl_i`` by at most the dropped share over the rest of the intensity. The last
+two sum to at most ``slack_t``. The stopping rule widens its half-width by ``eps + slack_t /
+|R_t|``, so a decision that stops early errs with the rule's probability; one that draws
+every row can err only where ``log u`` lies within ``|R_t| eps + slack_t`` of the exact
+threshold, with probability at most ``2 (|R_t| eps + slack_t)`` (``log u`` has density at most
+1 there). The rule runs at ``delta`` less that, so each decision differs from the exact one
+with probability at most ``delta`` (the audit counts the disagreements).
 
 **The ball** of target ``t`` is :data:`~smcmc.kernels.screened.BALL_SDS` standard deviations of
 the surrogate's likelihood block ``-H_tt`` around ``p^_t``. A one-target move is subsampled only
@@ -82,10 +96,14 @@ from smcmc.kernels.targets import Targets, share
 #: ``[g_x, g_y, H_xx, H_xy, H_yy]`` at the expansion point (:mod:`smcmc.kernels.proxy`).
 RZX, RZY, RC, RG0 = 0, 1, 2, 3
 ROW_WIDTH = 8
-#: A point is another target's only if every other target's share there stays below
-#: ``INFLUENCE c_i / K`` wherever that target is in its ball (module docstring): the others then
-#: change the point's term by at most ``INFLUENCE`` between any two of their positions, which
-#: the stopping rule adds to its half-width.
+#: The largest influence ``eps`` (module docstring): a target is negligible at a point where
+#: its largest share stays below ``eps`` times the smallest rest of the intensity, wherever the
+#: targets are in their balls. Between any two of their positions the negligible targets then
+#: change the point's term by at most ``eps``; what that costs a decision comes out of
+#: ``delta`` (:func:`influence`). At 1e-6 a target 6 sds from another would share a quarter of
+#: its points with it instead of four fifths, but the stale shares of dropped points cost more
+#: than that saved (more refreshes, more targets left to exact ratios): 14 % more evaluations
+#: a move over five K = 20 swarms.
 INFLUENCE = 1e-10
 #: The mode search's Newton decrement at which a target's steps stop
 #: (:func:`~smcmc.kernels.multidelayed.mode_search`): a predicted gain of 5e-7 nats, a step of
@@ -158,7 +176,10 @@ class Strata(NamedTuple):
     ball, the target reaches every point) and ``sched_lo``, ``ends``, ``logs`` each segment's
     look schedule (:func:`~smcmc.kernels.subsample.look_schedule`). Target ``t``'s dropped
     points are ``drop[drop_lo[t]:drop_lo[t + 1]]`` and ``slack[t]`` bounds what its subsampled
-    decisions neglect beyond the solo rows' :data:`INFLUENCE` (module docstring)."""
+    decisions neglect beyond the rows' ``influence`` (module docstring), and ``delta[t]`` is the
+    stopping rule's error probability after what they neglect. ``reach[t]`` is the radius
+    around ``p^_t`` of ``t``'s points, and ``coupled[t, q]`` says whether the reaches of ``t``
+    and ``q`` meet (``q``'s share can then matter at ``t``'s points)."""
 
     exact_lo: np.ndarray
     exact: np.ndarray
@@ -180,6 +201,10 @@ class Strata(NamedTuple):
     drop_lo: np.ndarray
     drop: np.ndarray
     slack: np.ndarray
+    delta: np.ndarray
+    influence: float
+    reach: np.ndarray
+    coupled: np.ndarray
 
 
 @njit(inline="always")
@@ -226,6 +251,7 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
     """The strata of every target whose moves may be subsampled (``active[t]``), expanded at
     ``pos`` (K, 2), with the surrogate's Hessian ``hess`` for the balls (module docstring)."""
     k, m = pos.shape[0], cache.zx.shape[0]
+    eps = influence(cfg.delta, m)
     ball = np.empty(k)
     reach = np.empty(k)
     rho = np.empty(k)
@@ -309,7 +335,7 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
                     margin = 4.0 * k * 2.0**-52 * vmax[p]
                     others_max = max(vmax[p] - hi, 0.0) + margin
                     others_min = max(vmin[p] - lo_ - margin, 0.0)
-                    if hi <= INFLUENCE * (c + others_min):
+                    if hi <= eps * (c + others_min):
                         # t's share is negligible against the rest of the intensity there.
                         if hi > 0.0:
                             slack[t] += hi / (c + others_min)
@@ -319,7 +345,7 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
                         continue
                     members[n] = p
                     low[n] = lo_
-                    if others_max > INFLUENCE * (c + lo_) or owner[p] >= 0:
+                    if others_max > eps * (c + lo_) or owner[p] >= 0:
                         tb[n] = math.inf  # shared: always summed exactly
                         n_shared += 1
                     else:
@@ -376,6 +402,17 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
         rows_idx[lo[t]:lo[t + 1]] = row_parts[t]
         row_bound[lo[t]:lo[t + 1]] = bound_parts[t]
         drop_all[drop_lo[t]:drop_lo[t + 1]] = drop_parts[t]
+    # Targets whose reaches meet: only they can move each other's strata (_clear).
+    coupled = np.zeros((k, k), dtype=np.bool_)
+    for t in range(k):
+        for q in range(k):
+            gap = reach[t] + reach[q]
+            coupled[t, q] = ((pos[t, 0] - pos[q, 0]) ** 2 + (pos[t, 1] - pos[q, 1]) ** 2
+                             <= gap * gap)
+    # The rule's error probability after what the decisions neglect (module docstring).
+    delta = np.empty(k)
+    for t in range(k):
+        delta[t] = cfg.delta - 2.0 * ((lo[t + 1] - lo[t]) * eps + slack[t])
     nr = lo[k]
     rows = np.empty((nr, ROW_WIDTH))
     sums = np.zeros((k, 5))
@@ -401,8 +438,9 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
             row[RG0 + 4] = b * gy * gy - w * p11
             for c in range(5):
                 sums[t, c] += row[RG0 + c]
-        ends, logs = look_schedule(lo[t + 1] - lo[t], cfg.first_batch, cfg.gamma, cfg.delta,
-                                   cfg.p)
+        # (A target left below delta / 2 is never subsampled: its schedule is not read.)
+        ends, logs = look_schedule(lo[t + 1] - lo[t], cfg.first_batch, cfg.gamma,
+                                   max(delta[t], 0.5 * cfg.delta), cfg.p)
         end_parts.append(ends)
         log_parts.append(logs)
         sched_lo[t + 1] = sched_lo[t] + ends.shape[0]
@@ -415,7 +453,17 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
     stamp = np.full(nr, -1, dtype=np.int64)
     return Strata(exact_lo, exact_all, lo, rows, rows_idx, np.empty(nr), np.empty(nr), stamp,
                   perm, owner, sums, row_bound, bound, ball, sched_lo, all_ends, all_logs,
-                  drop_lo, drop_all, slack)
+                  drop_lo, drop_all, slack, delta, eps, reach, coupled)
+
+
+@njit(inline="always")
+def influence(delta: float, m: int) -> float:
+    """The scan's influence ``eps``: :data:`INFLUENCE`, or ``delta / (8 M)`` for ``M`` points
+    if smaller, so that what a decision neglects (module docstring) stays a small part of its
+    error probability: ``2 |R_t| eps <= delta / 4``, and ``slack_t`` is a sum of terms below
+    ``eps``. A target for which the rule would be left less than ``delta / 2`` is decided on
+    the exact indexed ratio."""
+    return min(INFLUENCE, delta / (8.0 * max(m, 1)))
 
 
 @njit(inline="always")
@@ -561,6 +609,45 @@ def _sync_all(rec: Targets, cache: Cache, st: Strata, x: np.ndarray, h: np.ndarr
 
 
 @njit(inline="always")
+def _sync_for(rec: Targets, grid, cache: Cache, st: Strata, pos: np.ndarray, kind: int, t: int,
+              walk, h: np.ndarray, tgen: np.ndarray, synced: np.ndarray) -> int:
+    """Refresh the targets whose stale entries the exact ratio of this move can read: all of
+    them for an all-block draw, else those whose points (within ``reach`` of their expansion
+    points) can lie in the cells that target ``t``'s ratio visits
+    (:func:`~smcmc.kernels.grid.union_cells` around its current and proposed positions).
+    Returns the logarithms computed."""
+    if is_all_block(kind) or not math.isfinite(grid.cell):
+        return _sync_all(rec, cache, st, walk.x, h, tgen, synced)
+    c0, c1 = block_position(h, walk.x, t)
+    n0, n1 = block_position(h, walk.xs, t)
+    n = 0
+    for q in range(tgen.shape[0]):
+        if tgen[q] == synced[q]:
+            continue
+        if (_meets(grid, c0, c1, rec.radius[t], pos[q, 0], pos[q, 1], st.reach[q])
+                or _meets(grid, n0, n1, rec.radius[t], pos[q, 0], pos[q, 1], st.reach[q])):
+            q0, q1 = block_position(h, walk.x, q)
+            n += _refresh(rec, cache, st, q, q0, q1)
+            synced[q] = tgen[q]
+    return n
+
+
+@njit(inline="always")
+def _meets(grid, px: float, py: float, r: float, qx: float, qy: float, reach: float) -> bool:
+    """Whether the disc of radius ``reach`` around ``(qx, qy)`` meets the cells
+    :func:`~smcmc.kernels.grid.cell_span` gives for ``(px, py)`` and ``r``."""
+    i0, i1, j0, j1 = cell_span(grid, px, py, r)
+    if i1 < i0 or j1 < j0:
+        return False
+    x_lo, x_hi = grid.x0 + i0 * grid.cell, grid.x0 + (i1 + 1) * grid.cell
+    y_lo, y_hi = grid.y0 + j0 * grid.cell, grid.y0 + (j1 + 1) * grid.cell
+    dx = max(x_lo - qx, 0.0, qx - x_hi)
+    dy = max(y_lo - qy, 0.0, qy - y_hi)
+    slack = reach + 1e-9 * grid.cell  # a point on a cell's edge, rounded either way
+    return dx * dx + dy * dy <= slack * slack
+
+
+@njit(inline="always")
 def _solo_term(rec: Targets, t: int, row: np.ndarray, p0: float, p1: float) -> float:
     return np.log(row[RC] + share(rec, t, row[RZX] - p0, row[RZY] - p1))
 
@@ -571,7 +658,7 @@ def _subsample(rec: Targets, st: Strata, t: int, gen: int, c0: float, c1: float,
                cursor: np.ndarray, rbuf: np.ndarray, rng) -> tuple[bool, int, int]:
     """Adaptive subsampling of ``R_t`` (Algorithm 3): is ``mean_i r_i > psi``? Draws without
     replacement in the segment's scheduled batches and stops at the first look whose empirical
-    Bernstein half-width, widened by what the rows' terms neglect (:data:`INFLUENCE` and
+    Bernstein half-width, widened by what the rows' terms neglect (``influence`` and
     ``slack[t]`` over the rows), separates the running mean from ``psi``, or when every row is
     drawn.
     The proposal's terms go to ``st.prop`` in draw order. Returns the verdict, the rows drawn
@@ -581,7 +668,7 @@ def _subsample(rec: Targets, st: Strata, t: int, gen: int, c0: float, c1: float,
     s0 = st.sched_lo[t]
     perm, rows, cur, stamp, prop = st.perm, st.rows, st.cur, st.stamp, st.prop
     c_0, c_1, c_2, c_3, c_4 = coef[0], coef[1], coef[2], coef[3], coef[4]
-    neglected = INFLUENCE + st.slack[t] / m
+    neglected = st.influence + st.slack[t] / m
     s = 0
     w = 0
     mean = 0.0
@@ -623,6 +710,38 @@ def _subsample(rec: Targets, st: Strata, t: int, gen: int, c0: float, c1: float,
         if abs(gap) >= half + neglected or s == m:
             return gap > 0.0, s, evaluations
         w += 1
+
+
+@njit(inline="always")
+def _outside(pos: np.ndarray, ball: np.ndarray, x: np.ndarray, h: np.ndarray,
+             out: np.ndarray) -> int:
+    """Mark in ``out`` the targets whose position in ``x`` lies outside their balls; returns
+    how many."""
+    n = 0
+    for q in range(out.shape[0]):
+        q0, q1 = block_position(h, x, q)
+        out[q] = not _in_ball(pos, ball, q, q0, q1)
+        n += out[q]
+    return n
+
+
+@njit(inline="always")
+def _clear(rec: Targets, st: Strata, t: int, out: np.ndarray, pos: np.ndarray, x: np.ndarray,
+           h: np.ndarray) -> bool:
+    """Whether target ``t``'s strata still hold while some targets are outside their balls:
+    ``t`` is inside its own, and every target outside is beyond reach of ``t``'s points. A
+    target not coupled to ``t`` (:class:`Strata`) has share 0 at them from anywhere in its
+    ball; outside it, so long as it stays farther than ``t``'s reach plus its own cut-off
+    radius from ``p^_t``."""
+    for q in range(out.shape[0]):
+        if out[q]:
+            if q == t or st.coupled[t, q]:
+                return False
+            q0, q1 = block_position(h, x, q)
+            far = st.reach[t] + rec.radius[q]
+            if (q0 - pos[t, 0]) ** 2 + (q1 - pos[t, 1]) ** 2 <= far * far:
+                return False
+    return True
 
 
 @njit(inline="always")
@@ -669,11 +788,8 @@ def multi_subsampled_scan(
     tgen = np.zeros(k, dtype=np.int64)
     synced = np.zeros(k, dtype=np.int64)
     seen = np.zeros(zx.shape[0], dtype=np.int64)
-    n_out = 0
-    for t in range(k):
-        q0, q1 = block_position(h, walk.x, t)
-        if not _in_ball(pos, st.ball, t, q0, q1):
-            n_out += 1
+    out = np.zeros(k, dtype=np.bool_)
+    n_out = _outside(pos, st.ball, walk.x, h, out)
     ubuf = np.empty(UNIFORM_BLOCK)
     cursor = np.zeros(1, dtype=np.int64)
     cursor[0] = UNIFORM_BLOCK
@@ -717,7 +833,9 @@ def multi_subsampled_scan(
                 log_u2 = np.log(rng.random())
             sub = False
             n0 = n1 = 0.0
-            if screen and not is_all_block(kind) and n_out == 0 and math.isfinite(st.ball[t]):
+            if (screen and not is_all_block(kind) and math.isfinite(st.ball[t])
+                    and st.delta[t] >= 0.5 * cfg.delta
+                    and (n_out == 0 or _clear(rec, st, t, out, pos, walk.x, h))):
                 n0, n1 = block_position(h, walk.xs, t)
                 sub = _in_ball(pos, st.ball, t, n0, n1)
             if sub:
@@ -774,7 +892,7 @@ def multi_subsampled_scan(
                     accepted[mv] += 1
                 continue
             # The exact indexed ratio: its cache entries must be current.
-            n_sync = _sync_all(rec, cache, st, walk.x, h, tgen, synced)
+            n_sync = _sync_for(rec, grid, cache, st, pos, kind, t, walk, h, tgen, synced)
             evaluations += n_sync
             refreshes += n_sync > 0
             gen += 1
@@ -799,11 +917,7 @@ def multi_subsampled_scan(
                         synced[q] = tgen[q]
             else:
                 continue
-            n_out = 0
-            for q in range(k):
-                q0, q1 = block_position(h, walk.x, q)
-                if not _in_ball(pos, st.ball, q, q0, q1):
-                    n_out += 1
+            n_out = _outside(pos, st.ball, walk.x, h, out)
         if it >= n_burn:
             keep(kept, it - n_burn, walk.x)
     return MultiSubsampledScan(kept, accepted, screened, evaluations, corrected, screen_accepted,
