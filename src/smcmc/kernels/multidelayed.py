@@ -242,16 +242,21 @@ def mode_search(rec: Targets, grid, cache: Cache, prev: np.ndarray, motion: Moti
 def _surrogate_change(kind: int, t: int, g: np.ndarray, hess: np.ndarray, d: np.ndarray,
                       dn: np.ndarray, nb_lo: np.ndarray, nb: np.ndarray) -> float:
     """``L~(p') - L~(p)`` for the deviations ``d`` (current) and ``dn`` (proposal) from the
-    expansion point, both (2K,): the move's block only, or all of them. A one-target move's
-    cross terms are summed over ``t``'s neighbours (:func:`neighbours`) in the order of the
-    blocks: the other cross blocks are 0, so the sum is the full one's, bit for bit."""
-    k2 = d.shape[0]
+    expansion point, both (2K,): the move's block only, or all of them. Cross terms are summed
+    over the neighbours (:func:`neighbours`): the other cross blocks are 0. A one-target move's
+    are taken in the order of the blocks, so its sum is the full one's, bit for bit."""
     if is_all_block(kind):
+        # Block by block: each target's own block and those of its neighbours, the other
+        # cross blocks being 0 (O(K + pairs), not O(K^2)).
         out = 0.0
-        for a in range(k2):
-            out += g[a // 2, a % 2] * (dn[a] - d[a])
-            for b in range(k2):
-                out += 0.5 * hess[a, b] * (dn[a] * dn[b] - d[a] * d[b])
+        for t_ in range(d.shape[0] // 2):
+            for a in range(2 * t_, 2 * t_ + 2):
+                out += g[t_, a - 2 * t_] * (dn[a] - d[a])
+                for b in range(2 * t_, 2 * t_ + 2):
+                    out += 0.5 * hess[a, b] * (dn[a] * dn[b] - d[a] * d[b])
+                for j in range(nb_lo[t_], nb_lo[t_ + 1]):
+                    for b in range(2 * nb[j], 2 * nb[j] + 2):
+                        out += 0.5 * hess[a, b] * (dn[a] * dn[b] - d[a] * d[b])
         return out
     a0 = 2 * t
     e0, e1 = dn[a0] - d[a0], dn[a0 + 1] - d[a0 + 1]
