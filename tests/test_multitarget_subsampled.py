@@ -9,7 +9,7 @@ import pytest
 
 import smcmc
 from smcmc.kernels.grid import UNION_CELLS
-from smcmc.kernels.moves import MOVE_REFINE, Chain, new_walk
+from smcmc.kernels.moves import Chain
 from smcmc.kernels.multidelayed import _expansion_block, multi_delayed_scan
 from smcmc.kernels.multisubsampled import (
     INFLUENCE,
@@ -18,13 +18,11 @@ from smcmc.kernels.multisubsampled import (
     SubConfig,
     _clear,
     _subsample,
-    _sync_for,
     build_strata,
     multi_subsampled_scan,
 )
 from smcmc.kernels.multitarget import (
     multi_standard_scan,
-    one_target_ratio,
     scan_grid,
     start_cache,
     target_moves,
@@ -166,44 +164,6 @@ def test_a_target_outside_its_ball_stops_only_the_subsampling_it_can_reach():
     assert not _clear(rec, st, 0, np.array([False, False, True]), pos, near, h)
     assert not _clear(rec, st, 0, np.array([False, True, False]), pos, x, h)
     assert not _clear(rec, st, 0, np.array([True, False, False]), pos, x, h)
-
-
-def test_an_exact_ratio_refreshes_the_stale_targets_it_reads():
-    # Targets 1 and 2 have moved by subsampled accepts: their exact strata are committed, their
-    # rows' and dropped points' entries still hold their old positions. An exact ratio of 2's
-    # reads its own stale entries; after _sync_for it equals the one on a cache built afresh
-    # at the whole state, and 1, whose points 2's cells do not reach, stays stale.
-    lik, zx, zy = _three_targets()
-    pos = POSITIONS.copy()
-    rec = lik.scan_record(zx, zy)
-    grid, st, _ = _strata_at(lik, zx, zy, pos)
-    walk = new_walk(3)
-    walk.x[:] = 0.0
-    walk.x[:, :2] = pos
-    walk.x[1, :2] += [0.05, -0.04]
-    walk.x[2, :2] += [0.03, 0.06]
-    walk.xs[:] = walk.x
-    walk.xs[2, :2] += [0.04, 0.02]
-    cache, _ = start_cache(rec, zx, zy, grid, walk.x.copy(), MOTION.h)
-    for q in (1, 2):
-        stale = np.concatenate([st.idx[st.lo[q]:st.lo[q + 1]],
-                                st.drop[st.drop_lo[q]:st.drop_lo[q + 1]]])
-        d = np.column_stack([cache.zx[stale], cache.zy[stale]]) - pos[q]
-        p00, p01, p11 = rec.prec[q]
-        quad = p00 * d[:, 0] ** 2 + 2 * p01 * d[:, 0] * d[:, 1] + p11 * d[:, 1] ** 2
-        old = np.where(quad <= rec.cut2[q], rec.a[q] * np.exp(-0.5 * quad), 0.0)
-        cache.s[stale] += old - cache.u[q, stale]
-        cache.u[q, stale] = old
-        cache.log_s[stale] = np.log(cache.s[stale])
-    fresh, _ = start_cache(rec, zx, zy, grid, walk.x.copy(), MOTION.h)
-    want, _, _ = one_target_ratio(rec, grid, fresh, 2, *walk.x[2, :2], *walk.xs[2, :2])
-    stale, _, _ = one_target_ratio(rec, grid, cache, 2, *walk.x[2, :2], *walk.xs[2, :2])
-    assert abs(stale - want) > 1e-3
-    tgen, synced = np.array([0, 1, 1]), np.zeros(3, dtype=np.int64)
-    _sync_for(rec, grid, cache, st, pos, MOVE_REFINE, 2, walk, MOTION.h, tgen, synced)
-    assert list(synced) == [0, 0, 1]
-    ratio, _, _ = one_target_ratio(rec, grid, cache, 2, *walk.x[2, :2], *walk.xs[2, :2])
-    assert ratio == pytest.approx(want, rel=1e-12, abs=1e-12)
 
 
 def test_a_pair_eight_sds_apart_keeps_its_points_solo_and_drops_the_others():

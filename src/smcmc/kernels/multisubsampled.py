@@ -54,8 +54,9 @@ and the proposal only.
 **The cache.** Subsampled decisions read a solo point's current term from a per-row cache
 valid for the target's current position (one ``exp`` and one ``log`` a drawn point otherwise)
 and do not update the shared intensity cache of :mod:`smcmc.kernels.multitarget` at solo points
-when they accept: only ``E_t``'s entries are committed. The solo entries of a target whose
-subsampled moves were accepted are brought up to date before any exact ratio reads them, and a
+when they accept: only ``E_t``'s entries are committed. The entries at the rows and dropped
+points of a target whose subsampled moves were accepted are brought up to date before any exact
+ratio reads them, and a
 solo point of ``t`` in another target's exact stratum (``t``'s share matters there, the
 other's does not) is brought up to date when that stratum is summed.
 """
@@ -608,45 +609,6 @@ def _sync_all(rec: Targets, cache: Cache, st: Strata, x: np.ndarray, h: np.ndarr
 
 
 @njit(inline="always")
-def _sync_for(rec: Targets, grid, cache: Cache, st: Strata, pos: np.ndarray, kind: int, t: int,
-              walk, h: np.ndarray, tgen: np.ndarray, synced: np.ndarray) -> int:
-    """Refresh the targets whose stale entries the exact ratio of this move can read: all of
-    them for an all-block draw, else those whose points (within ``reach`` of their expansion
-    points) can lie in the cells that target ``t``'s ratio visits
-    (:func:`~smcmc.kernels.grid.union_cells` around its current and proposed positions).
-    Returns the logarithms computed."""
-    if is_all_block(kind) or not math.isfinite(grid.cell):
-        return _sync_all(rec, cache, st, walk.x, h, tgen, synced)
-    c0, c1 = block_position(h, walk.x, t)
-    n0, n1 = block_position(h, walk.xs, t)
-    n = 0
-    for q in range(tgen.shape[0]):
-        if tgen[q] == synced[q]:
-            continue
-        if (_meets(grid, c0, c1, rec.radius[t], pos[q, 0], pos[q, 1], st.reach[q])
-                or _meets(grid, n0, n1, rec.radius[t], pos[q, 0], pos[q, 1], st.reach[q])):
-            q0, q1 = block_position(h, walk.x, q)
-            n += _refresh(rec, cache, st, q, q0, q1)
-            synced[q] = tgen[q]
-    return n
-
-
-@njit(inline="always")
-def _meets(grid, px: float, py: float, r: float, qx: float, qy: float, reach: float) -> bool:
-    """Whether the disc of radius ``reach`` around ``(qx, qy)`` meets the cells
-    :func:`~smcmc.kernels.grid.cell_span` gives for ``(px, py)`` and ``r``."""
-    i0, i1, j0, j1 = cell_span(grid, px, py, r)
-    if i1 < i0 or j1 < j0:
-        return False
-    x_lo, x_hi = grid.x0 + i0 * grid.cell, grid.x0 + (i1 + 1) * grid.cell
-    y_lo, y_hi = grid.y0 + j0 * grid.cell, grid.y0 + (j1 + 1) * grid.cell
-    dx = max(x_lo - qx, 0.0, qx - x_hi)
-    dy = max(y_lo - qy, 0.0, qy - y_hi)
-    slack = reach + 1e-9 * grid.cell  # a point on a cell's edge, rounded either way
-    return dx * dx + dy * dy <= slack * slack
-
-
-@njit(inline="always")
 def _solo_term(rec: Targets, t: int, row: np.ndarray, p0: float, p1: float) -> float:
     return np.log(row[RC] + share(rec, t, row[RZX] - p0, row[RZY] - p1))
 
@@ -891,7 +853,7 @@ def multi_subsampled_scan(
                     accepted[mv] += 1
                 continue
             # The exact indexed ratio: its cache entries must be current.
-            n_sync = _sync_for(rec, grid, cache, st, pos, kind, t, walk, h, tgen, synced)
+            n_sync = _sync_all(rec, cache, st, walk.x, h, tgen, synced)
             evaluations += n_sync
             refreshes += n_sync > 0
             gen += 1
