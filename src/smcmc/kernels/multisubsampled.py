@@ -91,7 +91,7 @@ from smcmc.kernels.multitarget import (
 from smcmc.kernels.proxy import move_coefficients, residual_range
 from smcmc.kernels.screened import BALL_SDS
 from smcmc.kernels.subsample import UNIFORM_BLOCK, look_schedule, merge_batch
-from smcmc.kernels.targets import Targets, share
+from smcmc.kernels.targets import Targets, quad, share
 
 #: Columns of a subsampled row: the point, its clutter intensity and its proxy numbers
 #: ``[g_x, g_y, H_xx, H_xy, H_yy]`` at the expansion point (:mod:`smcmc.kernels.proxy`).
@@ -236,8 +236,7 @@ def _share_range(rec: Targets, t: int, dx: float, dy: float, rho: float) -> tupl
     """The largest and smallest share of target ``t`` at a point ``(dx, dy)`` from its
     expansion point, the target anywhere in its ball of Mahalanobis radius ``rho`` (``inf``:
     anywhere), as :func:`~smcmc.kernels.targets.share` with its cut-off."""
-    q = rec.prec[t, 0] * dx * dx + 2.0 * rec.prec[t, 1] * dx * dy + rec.prec[t, 2] * dy * dy
-    d = math.sqrt(max(q, 0.0))
+    d = math.sqrt(max(quad(rec, t, dx, dy), 0.0))
     near = max(d - rho, 0.0) ** 2
     far = (d + rho) ** 2
     hi = rec.a[t] * math.exp(-0.5 * near) if near <= rec.cut2[t] else 0.0
@@ -255,11 +254,13 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
     ball = np.empty(k)
     reach = np.empty(k)
     rho = np.empty(k)
+    scale = np.empty(k)  # lambda_max(Sigma_t^-1)^(3/2): whitened third derivatives to Euclidean
     for t in range(k):
         ball[t] = _ball(hess, t)
         reach[t] = rec.radius[t] + ball[t]
         _, lam_max = _eigenvalues(rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2])
         rho[t] = ball[t] * math.sqrt(lam_max)  # the ball's radius in t's Mahalanobis metric
+        scale[t] = lam_max**1.5
     # Per point, the sums over the targets of their largest and smallest shares there; each
     # target's ranges are kept, in the order its members are visited, for the classes below.
     vmax = np.zeros(m)
@@ -311,9 +312,6 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
             bound_parts.append(np.empty(0))
             drop_parts.append(np.empty(0, dtype=np.int64))
             continue
-        p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
-        _, lam_max = _eigenvalues(p00, p01, p11)
-        scale = lam_max**1.5
         n = 0
         visit = base[t]
         n_drop = 0
@@ -349,8 +347,8 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
                         tb[n] = math.inf  # shared: always summed exactly
                         n_shared += 1
                     else:
-                        d = math.sqrt(p00 * dx * dx + 2.0 * p01 * dx * dy + p11 * dy * dy)
-                        tb[n] = _solo_bound(d + rho[t], scale, hi, lo_, c)
+                        d = math.sqrt(quad(rec, t, dx, dy))
+                        tb[n] = _solo_bound(d + rho[t], scale[t], hi, lo_, c)
                         t_max = max(t_max, tb[n])
                     n += 1
         cut = _strata_cut(tb[:n], t_max, n - n_shared) if cfg.strata else math.inf
@@ -846,8 +844,8 @@ def multi_subsampled_scan(
                         r = st.perm[a + j]
                         st.cur[r] = st.prop[a + j]
                         st.stamp[r] = tgen[t]
-                    if n_sub == 0:
-                        synced[t] = tgen[t]  # no rows: every entry of t is committed
+                    if n_sub == 0 and st.drop_lo[t + 1] == st.drop_lo[t]:
+                        synced[t] = tgen[t]  # no rows, no drops: every entry is committed
                     accept_move(kind, t, walk)
                     accept_deviations(kind, t, d, dn)
                     accepted[mv] += 1

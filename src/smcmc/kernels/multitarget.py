@@ -47,7 +47,7 @@ from smcmc.kernels.moves import (
     predict_block,
     refine_threshold,
 )
-from smcmc.kernels.targets import Targets, share
+from smcmc.kernels.targets import Targets, quad, share
 
 #: Move kinds beyond :mod:`smcmc.kernels.moves`'s: an all-block draw with one stored particle
 #: per block, and a per-target joint draw of one block (module docstring).
@@ -126,14 +126,13 @@ def start_cache(rec: Targets, zx: np.ndarray, zy: np.ndarray, grid, x: np.ndarra
         cache.s[p] = cache.c[p]
     for t in range(k):
         p0, p1 = block_position(h, x, t)
-        p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
         i0, i1, j0, j1 = cell_span(grid, p0, p1, rec.radius[t])
         for iy in range(j0, j1 + 1):
             for p in range(grid.start[iy * grid.nx + i0], grid.start[iy * grid.nx + i1 + 1]):
                 # share(), its exp taken only within the cut-off: most of the cells' points
                 # lie beyond it, and u is 0 there already.
                 dx, dy = cache.zx[p] - p0, cache.zy[p] - p1
-                if p00 * dx * dx + 2.0 * p01 * dx * dy + p11 * dy * dy <= rec.cut2[t]:
+                if quad(rec, t, dx, dy) <= rec.cut2[t]:
                     w = share(rec, t, dx, dy)
                     cache.u[t, p] = w
                     cache.s[p] += w

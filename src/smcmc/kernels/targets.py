@@ -67,10 +67,16 @@ def cutoffs(a: np.ndarray, c_min: float, m: int) -> np.ndarray:
 
 
 @njit(inline="always")
+def quad(rec: Targets, t: int, dx: float, dy: float) -> float:
+    """``q_it = (z_i - H x_t)^T Sigma_t^-1 (z_i - H x_t)`` for the offset ``(dx, dy)``."""
+    return rec.prec[t, 0] * dx * dx + 2.0 * rec.prec[t, 1] * dx * dy + rec.prec[t, 2] * dy * dy
+
+
+@njit(inline="always")
 def share(rec: Targets, t: int, dx: float, dy: float) -> float:
     """``u_it = a_t e^{-q/2}`` of a point at offset ``(dx, dy) = z_i - H x_t``, 0 beyond the
     cut-off. The ``exp`` is taken for every point and the cut-off applied after it: a branch
     around it measured no faster (the points a move visits are mostly near ones)."""
-    q = rec.prec[t, 0] * dx * dx + 2.0 * rec.prec[t, 1] * dx * dy + rec.prec[t, 2] * dy * dy
+    q = quad(rec, t, dx, dy)
     u = rec.a[t] * np.exp(-0.5 * q)
     return u if q <= rec.cut2[t] else 0.0
