@@ -9,6 +9,9 @@ check of ``smcmc bench``'s configurations and the options table of the README
 (:func:`smcmc.filters.options_table`).
 
 Adding an option is one :class:`Option` in its method's declaration, and its use in the runner.
+An option that only some kernels implement says so in its ``scope`` (:data:`SCOPES`): given a
+problem it does not reach, any value but its default is refused by name, so that no option is
+ever accepted and silently ignored.
 """
 
 from __future__ import annotations
@@ -26,6 +29,15 @@ from smcmc.models import STATE_DIM
 #: ``cov`` (a positive variance ``V``, meaning ``V I``, or a 4x4 symmetric positive definite
 #: matrix).
 KINDS = ("bool", "int", "float", "choice", "cov")
+
+#: Where an option can act, by the problem it is given: the kernels that implement it, or the
+#: number of targets it needs. Outside its scope only its default is accepted (the value those
+#: kernels use anyway); the text is the README's and the error message's.
+SCOPES: Mapping[str, str] = {
+    "one-target": "the one-target kernels (a one-target measurement model)",
+    "k-target": "the K-target kernels (a measurement model with n_targets)",
+    "several": "several targets (K > 1)",
+}
 
 #: Ranges of numeric options: the check of :mod:`smcmc._validation` and how the README writes it.
 RANGES: Mapping[str, tuple[Any, str]] = {
@@ -69,6 +81,10 @@ class Option:
     cli_help : str, optional
         The command line's help when it differs from ``help`` (e.g. ``--proposal-var`` takes
         only the scalar form).
+    scope : str, optional
+        A key of :data:`SCOPES`: the problems the option acts on; ``None`` for every problem
+        its method takes. :meth:`check_scope` refuses any other value than the default
+        elsewhere.
     """
 
     name: str
@@ -82,12 +98,15 @@ class Option:
     flag: str | None = None
     metavar: str | None = None
     cli_help: str | None = None
+    scope: str | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ValueError(f"kind must be one of {', '.join(KINDS)}; got {self.kind!r}")
         if self.range is not None and self.range not in RANGES:
             raise ValueError(f"range must be one of {', '.join(RANGES)}; got {self.range!r}")
+        if self.scope is not None and self.scope not in SCOPES:
+            raise ValueError(f"scope must be one of {', '.join(SCOPES)}; got {self.scope!r}")
         if self.kind == "choice" and not self.choices:
             raise ValueError(f"option {self.name!r}: a choice needs its choices")
 
@@ -129,6 +148,28 @@ class Option:
     def applies_to(self, variant: str | None) -> bool:
         return self.variants is None or variant is None or variant in self.variants
 
+    def in_scope(self, k_target_kernels: bool, n_targets: int) -> bool:
+        """Whether the option acts on a problem whose model runs on the K-target kernels (or
+        not) with ``n_targets`` targets."""
+        if self.scope == "one-target":
+            return not k_target_kernels
+        if self.scope == "k-target":
+            return k_target_kernels
+        if self.scope == "several":
+            return n_targets > 1
+        return True
+
+    def check_scope(self, value: Any, k_target_kernels: bool, n_targets: int) -> None:
+        """``ValueError`` naming the option when ``value`` is not its default and the problem
+        lies outside its :attr:`scope`: an option is honoured or refused, never ignored."""
+        if self.in_scope(k_target_kernels, n_targets) or _same(value, self.check(self.default)):
+            return
+        raise ValueError(
+            f"{self.name}={_show(value)} acts only on {SCOPES[self.scope]}, and this problem "
+            f"has {'a K-target' if k_target_kernels else 'a one-target'} model with K = "
+            f"{n_targets}: leave {self.name} at its default ({self.default_text.strip('`')})"
+        )
+
     # ------------------------------------------------------------------------------------------
     # How others show it
 
@@ -165,6 +206,16 @@ class Option:
         if self.kind == "bool":
             return "true" if self.default else "false"
         return f"{self.default:g}" if isinstance(self.default, float) else str(self.default)
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return bool(np.array_equal(a, b))
+    return a == b
+
+
+def _show(value: Any) -> str:
+    return "a matrix" if isinstance(value, np.ndarray) else repr(value)
 
 
 def resolve(

@@ -67,6 +67,12 @@ def n_targets_of(model: TrackingModel) -> int:
     return int(getattr(model.measurement, "n_targets", 1))
 
 
+def on_k_target_kernels(model: TrackingModel) -> bool:
+    """Whether the screened samplers run ``model`` on the K-target kernels: its measurement
+    model is a K-target one (any ``K``, one included)."""
+    return hasattr(model.measurement, "n_targets")
+
+
 def _prior(mean, cov, k: int) -> tuple[np.ndarray, np.ndarray]:
     """The prior of ``x_0``: ``(4,)`` and ``(4, 4)`` for one target, ``(K, 4)`` and
     ``(K, 4, 4)`` (one covariance for all targets allowed) for ``K``."""

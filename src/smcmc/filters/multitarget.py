@@ -20,6 +20,7 @@ from smcmc.kernels.multitarget import (
 )
 from smcmc.multitarget import targets_record
 from smcmc.options import Option
+from smcmc.problem import on_k_target_kernels
 
 INDEX = Option(
     "index", "bool", True,
@@ -31,13 +32,15 @@ INDEX = Option(
 )
 #: The screened samplers' index option: with one target the screen's own exactly summed stratum
 #: and far-point shortcut serve the correction; the index applies to the multi-target kernels.
-MULTI_INDEX = dataclasses.replace(INDEX, help="with several targets: " + INDEX.help)
+MULTI_INDEX = dataclasses.replace(
+    INDEX, help="with several targets: " + INDEX.help, scope="k-target"
+)
 MOVES = Option(
     "moves", "choice", "per-target",
     "move mix with several targets: 'per-target' (all-block, per-target joint draws and "
     "refinements; previous posterior as the product of the stored per-target marginals) or "
     "'joint' (all-block draws from the stored joint particles and refinements)",
-    choices=MIXES,
+    choices=MIXES, scope="several",
 )
 
 
@@ -144,5 +147,5 @@ def _subsample_summary(c: dict, screened: int, audit: bool) -> dict:
 
 def is_multi(problem) -> bool:
     """Whether the problem's (or setup's) model is a multi-target one (any ``K``)."""
-    return hasattr(problem.model.measurement, "n_targets")
+    return on_k_target_kernels(problem.model)
 

@@ -28,29 +28,35 @@ from smcmc.metrics import subsample_fraction
 from smcmc.options import Option
 
 # The surrogate's options, as ``method="delayed"`` takes them; ``variant="fast"`` of
-# ``method="subsampled"`` takes the same (choices measured in benchmarks/RESULTS.md).
+# ``method="subsampled"`` takes the same (choices measured in benchmarks/RESULTS.md). The
+# K-target kernels always screen with the second-order surrogate, search the mode to
+# convergence and have no re-expansion: there order, newton, kappa, rho and settle are refused
+# (``scope``).
 ORDER = Option(
     "order", "int", 2, "order of the Taylor proxies and surrogate (1: first-order proxies)",
-    choices=(1, 2), why="(the Taylor proxies' order)", metavar="K",
+    choices=(1, 2), why="(the Taylor proxies' order)", metavar="K", scope="one-target",
 )
 NEWTON = Option(
     "newton", "int", 20,
     "Newton steps from the predicted mean to the first expansion point, the mode search's "
     "maximum (0: expand at the predicted mean, as the paper)",
-    range="nonnegative", metavar="K",
+    range="nonnegative", metavar="K", scope="one-target",
 )
 KAPPA = Option(
     "kappa", "float", 16.0,
     "during burn-in, re-expand at the chain's state once kappa*M points have been drawn since "
     "the last expansion and the chain is rho surrogate sds away: a safety net when the "
     "surrogate is poor (0: never)",
-    range="nonnegative", metavar="K",
+    range="nonnegative", metavar="K", scope="one-target",
 )
 RHO = Option(
     "rho", "float", 2.0, "the distance, in surrogate sds, that kappa's re-expansion needs",
-    range="nonnegative", metavar="R",
+    range="nonnegative", metavar="R", scope="one-target",
 )
-SETTLE = Option("settle", "bool", False, "re-expand at the burn-in mean when burn-in ends")
+SETTLE = Option(
+    "settle", "bool", False, "re-expand at the burn-in mean when burn-in ends",
+    scope="one-target",
+)
 GUARD = Option(
     "guard", "float", 0.5,
     "switch the screen off for a scan (exact MH from then on) when its second stage accepts "

@@ -66,9 +66,11 @@ OPTIONS: tuple[Option, ...] = (
     ),
     Option(
         "cache", "bool", True,
-        "reuse the current state's terms while the chain stays (changes no decision)",
+        "reuse the current state's terms while the chain stays (changes no decision; the "
+        "K-target kernels always cache their intensities)",
         cli_help="recompute current-state terms instead of reusing them (same decisions, "
         "more work)",
+        scope="one-target",
     ),
     Option(
         "audit", "bool", False,
@@ -81,6 +83,7 @@ OPTIONS: tuple[Option, ...] = (
         "screen each proposal with the surrogate first (delayed acceptance)",
         variants=("fast",),
         cli_help="decide in one subsampled stage, without the surrogate screen",
+        scope="one-target",
     ),
     Option(
         "first_batch", "int", 1, "points in the first batch", range="positive",
@@ -150,10 +153,7 @@ def _subsampled(setup, n_iter: int, n_burn: int, opts: dict):
             raise ValueError('variant="paper" tracks one target; with several use the default '
                              'variant="fast"')
         return _paper(setup, n_iter, n_burn, opts)
-    if is_multi(setup):
-        if opts["order"] != 2 or not opts["delayed"]:
-            raise ValueError("with several targets the fast variant screens with the "
-                             "second-order surrogate: order must be 2 and delayed true")
+    if is_multi(setup):  # order=1, delayed=False: refused by their scope
         return MultiStepper(setup, n_iter, n_burn, opts, delayed=True, subsample=True)
     cfg = ScreenConfig(
         order=opts["order"], delayed=opts["delayed"], subsample=True, delta=opts["delta"],
