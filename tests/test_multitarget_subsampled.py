@@ -15,6 +15,7 @@ from smcmc.kernels.multisubsampled import (
     INFLUENCE,
     RC,
     RG0,
+    Scratch,
     SubConfig,
     _clear,
     _subsample,
@@ -258,8 +259,8 @@ def test_a_subsampled_decision_errs_with_probability_at_most_delta():
         psi = r.mean() - gap * bound
         errors = 0
         for rep in range(100):
-            ok, s, _ = _subsample(rec, st, t, 0, *cur, *new, coef, psi, bound, ubuf, cursor,
-                                  rbuf, np.random.default_rng(rep))
+            ok, s, _ = _subsample(rec, st, t, 0, tuple(cur), tuple(new), psi, bound,
+                                  Scratch(ubuf, cursor, rbuf, coef), np.random.default_rng(rep))
             errors += ok != (gap > 0)
             drawn.append(s)
         assert errors <= 22, (gap, errors)

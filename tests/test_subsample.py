@@ -73,14 +73,10 @@ def _decide(model, pts, x, xs, psi, e, bound=ks.BOUND_TAYLOR, seed=0):
         bound,
         model.measurement.hessian_bound,
         hi - lo,
-        x[0],
-        x[1],
-        xs[0],
-        xs[1],
-        e[0],
-        e[1],
-        gstat[2],
-        gstat[3],
+        (x[0], x[1]),
+        (xs[0], xs[1]),
+        (e[0], e[1]),
+        (gstat[2], gstat[3]),
     )
     proxy_mean = (gstat[0] * (xs[0] - x[0]) + gstat[1] * (xs[1] - x[1])) / m
     q = ks.Decision(x[0], x[1], xs[0], xs[1], psi, r, proxy_mean)
@@ -168,14 +164,10 @@ def test_range_bound_covers_the_true_range(scan):
                 mode,
                 model.measurement.hessian_bound,
                 hi - lo,
-                xa[0],
-                xa[1],
-                xb[0],
-                xb[1],
-                e[0],
-                e[1],
-                spans[0],
-                spans[1],
+                (xa[0], xa[1]),
+                (xb[0], xb[1]),
+                (e[0], e[1]),
+                (spans[0], spans[1]),
             )
             assert true_range <= bound * (1 + 1e-12)
 

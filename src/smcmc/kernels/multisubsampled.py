@@ -69,7 +69,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from smcmc.kernels.grid import cell_span
+from smcmc.kernels.grid import Grid, cell_span
 from smcmc.kernels.moves import Chain, Motion, block_position, keep, new_walk
 from smcmc.kernels.multidelayed import (
     _deviations,
@@ -244,179 +244,204 @@ def _share_range(rec: Targets, t: int, dx: float, dy: float, rho: float) -> tupl
     return hi, lo
 
 
-@njit(cache=True)
-def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.ndarray,
-                 active: np.ndarray, cfg: SubConfig) -> Strata:
-    """The strata of every target whose moves may be subsampled (``active[t]``), expanded at
-    ``pos`` (K, 2), with the surrogate's Hessian ``hess`` for the balls (module docstring)."""
-    k, m = pos.shape[0], cache.zx.shape[0]
-    eps = influence(cfg.delta, m)
-    ball = np.empty(k)
-    reach = np.empty(k)
-    rho = np.empty(k)
-    scale = np.empty(k)  # lambda_max(Sigma_t^-1)^(3/2): whitened third derivatives to Euclidean
+class Geometry(NamedTuple):
+    """Per target: the ball's radius ``ball``, the reach ``radius_t + ball_t`` around ``p^_t``,
+    ``rho``, the ball's radius in ``t``'s Mahalanobis metric, and ``scale = lambda_max(
+    Sigma_t^-1)^(3/2)``, which turns whitened third derivatives into Euclidean ones."""
+
+    ball: np.ndarray
+    reach: np.ndarray
+    rho: np.ndarray
+    scale: np.ndarray
+
+
+class Ranges(NamedTuple):
+    """Every target's smallest and largest share over its ball at each point within its reach,
+    in the order the point is visited (target ``t``'s are ``hi[base[t]:base[t + 1]]``), and at
+    each point of the scan their sums over the targets, ``vmax`` and ``vmin``."""
+
+    base: np.ndarray
+    hi: np.ndarray
+    lo: np.ndarray
+    vmax: np.ndarray
+    vmin: np.ndarray
+
+
+class Marks(NamedTuple):
+    """What the targets' classes leave at the points: ``owner[p]``, the target whose rows hold
+    point ``p`` (-1: none), ``dropped_max[p]``, the sum of the largest shares of the targets
+    that drop it, and ``slack[t]`` (:class:`Strata`)."""
+
+    owner: np.ndarray
+    dropped_max: np.ndarray
+    slack: np.ndarray
+
+
+@njit
+def _geometry(rec: Targets, hess: np.ndarray) -> Geometry:
+    k = rec.a.shape[0]
+    geo = Geometry(np.empty(k), np.empty(k), np.empty(k), np.empty(k))
     for t in range(k):
-        ball[t] = _ball(hess, t)
-        reach[t] = rec.radius[t] + ball[t]
+        geo.ball[t] = _ball(hess, t)
+        geo.reach[t] = rec.radius[t] + geo.ball[t]
         _, lam_max = _eigenvalues(rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2])
-        rho[t] = ball[t] * math.sqrt(lam_max)  # the ball's radius in t's Mahalanobis metric
-        scale[t] = lam_max**1.5
-    # Per point, the sums over the targets of their largest and smallest shares there; each
-    # target's ranges are kept, in the order its members are visited, for the classes below.
-    vmax = np.zeros(m)
-    vmin = np.zeros(m)
+        geo.rho[t] = geo.ball[t] * math.sqrt(lam_max)
+        geo.scale[t] = lam_max**1.5
+    return geo
+
+
+@njit
+def _share_ranges(rec: Targets, grid, cache: Cache, pos: np.ndarray, geo: Geometry) -> Ranges:
+    """Each target's share ranges at the points within its reach (:class:`Ranges`)."""
+    k, m = pos.shape[0], cache.zx.shape[0]
     base = np.zeros(k + 1, dtype=np.int64)
     for t in range(k):
-        i0, i1, j0, j1 = cell_span(grid, pos[t, 0], pos[t, 1], reach[t])
+        i0, i1, j0, j1 = cell_span(grid, pos[t, 0], pos[t, 1], geo.reach[t])
         n = 0
         for iy in range(j0, j1 + 1):
             n += grid.start[iy * grid.nx + i1 + 1] - grid.start[iy * grid.nx + i0]
         base[t + 1] = base[t] + n
-    share_hi = np.empty(base[k])
-    share_lo = np.empty(base[k])
+    out = Ranges(base, np.empty(base[k]), np.empty(base[k]), np.zeros(m), np.zeros(m))
     for t in range(k):
-        i0, i1, j0, j1 = cell_span(grid, pos[t, 0], pos[t, 1], reach[t])
+        i0, i1, j0, j1 = cell_span(grid, pos[t, 0], pos[t, 1], geo.reach[t])
         n = base[t]
         for iy in range(j0, j1 + 1):
             for ix in range(i0, i1 + 1):
                 cj = iy * grid.nx + ix
                 for p in range(grid.start[cj], grid.start[cj + 1]):
-                    if _within(cache.zx[p], cache.zy[p], pos[t, 0], pos[t, 1], reach[t]):
+                    if _within(cache.zx[p], cache.zy[p], pos[t, 0], pos[t, 1], geo.reach[t]):
                         hi, lo_ = _share_range(rec, t, cache.zx[p] - pos[t, 0],
-                                               cache.zy[p] - pos[t, 1], rho[t])
-                        share_hi[n], share_lo[n] = hi, lo_
+                                               cache.zy[p] - pos[t, 1], geo.rho[t])
+                        out.hi[n], out.lo[n] = hi, lo_
                         n += 1
-                        vmax[p] += hi
-                        vmin[p] += lo_
-    # Per target its members and their class: dropped, shared (exact) or solo.
-    exact_lo = np.zeros(k + 1, dtype=np.int64)
-    lo = np.zeros(k + 1, dtype=np.int64)
-    drop_lo = np.zeros(k + 1, dtype=np.int64)
-    members = np.empty(m, dtype=np.int64)
-    tb = np.empty(m)
-    low = np.empty(m)
-    owner = np.full(m, -1, dtype=np.int64)
-    dropped_max = np.zeros(m)  # sum of the largest shares of the targets that drop the point
-    exact_parts = []
-    exact_low = []
-    row_parts = []
-    bound_parts = []
-    drop_parts = []
-    bound = np.zeros(k)
-    slack = np.zeros(k)
-    for t in range(k):
-        if not (active[t] and math.isfinite(ball[t])):
-            exact_parts.append(np.empty(0, dtype=np.int64))
-            exact_low.append(np.empty(0))
-            row_parts.append(np.empty(0, dtype=np.int64))
-            bound_parts.append(np.empty(0))
-            drop_parts.append(np.empty(0, dtype=np.int64))
-            continue
-        n = 0
-        visit = base[t]
-        n_drop = 0
-        n_shared = 0
-        t_max = 0.0
-        dr = np.empty(m, dtype=np.int64)
-        i0, i1, j0, j1 = cell_span(grid, pos[t, 0], pos[t, 1], reach[t])
-        for iy in range(j0, j1 + 1):
-            for ix in range(i0, i1 + 1):
-                cj = iy * grid.nx + ix
-                for p in range(grid.start[cj], grid.start[cj + 1]):
-                    if not _within(cache.zx[p], cache.zy[p], pos[t, 0], pos[t, 1], reach[t]):
-                        continue
-                    dx, dy = cache.zx[p] - pos[t, 0], cache.zy[p] - pos[t, 1]
-                    hi, lo_ = share_hi[visit], share_lo[visit]
-                    visit += 1
-                    c = cache.c[p]
-                    # The sums less t's own, with a margin for their rounding.
-                    margin = 4.0 * k * 2.0**-52 * vmax[p]
-                    others_max = max(vmax[p] - hi, 0.0) + margin
-                    others_min = max(vmin[p] - lo_ - margin, 0.0)
-                    if hi <= eps * (c + others_min):
-                        # t's share is negligible against the rest of the intensity there.
-                        if hi > 0.0:
-                            slack[t] += hi / (c + others_min)
-                            dropped_max[p] += hi
-                        dr[n_drop] = p
-                        n_drop += 1
-                        continue
-                    members[n] = p
-                    low[n] = lo_
-                    if others_max > eps * (c + lo_) or owner[p] >= 0:
-                        tb[n] = math.inf  # shared: always summed exactly
-                        n_shared += 1
-                    else:
-                        d = math.sqrt(quad(rec, t, dx, dy))
-                        tb[n] = _solo_bound(d + rho[t], scale[t], hi, lo_, c)
-                        t_max = max(t_max, tb[n])
-                    n += 1
-        cut = _strata_cut(tb[:n], t_max, n - n_shared) if cfg.strata else math.inf
-        n_exact = 0
-        for j in range(n):
-            if _summed(tb[j], cut):
-                n_exact += 1
-        ex = np.empty(n_exact, dtype=np.int64)
-        exl = np.empty(n_exact)
-        rw = np.empty(n - n_exact, dtype=np.int64)
-        rb = np.empty(n - n_exact)
-        a_, b_ = 0, 0
-        rest = 0.0
-        for j in range(n):
-            if _summed(tb[j], cut):
-                ex[a_] = members[j]
-                exl[a_] = low[j]
-                a_ += 1
-            else:
-                rw[b_] = members[j]
-                rb[b_] = tb[j]
-                owner[members[j]] = t
-                b_ += 1
-                rest = max(rest, tb[j])
-        bound[t] = rest
-        exact_parts.append(ex)
-        exact_low.append(exl)
-        row_parts.append(rw)
-        bound_parts.append(rb)
-        drop_parts.append(dr[:n_drop].copy())
-    # A point of E_t that another target drops may hold that target's stale share
-    # (module docstring): bound what it can do to t's terms.
-    for t in range(k):
-        ex, exl = exact_parts[t], exact_low[t]
-        for j in range(ex.shape[0]):
-            p = ex[j]
-            if dropped_max[p] > 0.0:
-                slack[t] += dropped_max[p] / (cache.c[p] + max(vmin[p] - exl[j], 0.0))
-    for t in range(k):
-        exact_lo[t + 1] = exact_lo[t] + exact_parts[t].shape[0]
-        lo[t + 1] = lo[t] + row_parts[t].shape[0]
-        drop_lo[t + 1] = drop_lo[t] + drop_parts[t].shape[0]
-    exact_all = np.empty(exact_lo[k], dtype=np.int64)
-    rows_idx = np.empty(lo[k], dtype=np.int64)
-    row_bound = np.empty(lo[k])
-    drop_all = np.empty(drop_lo[k], dtype=np.int64)
-    for t in range(k):
-        exact_all[exact_lo[t]:exact_lo[t + 1]] = exact_parts[t]
-        rows_idx[lo[t]:lo[t + 1]] = row_parts[t]
-        row_bound[lo[t]:lo[t + 1]] = bound_parts[t]
-        drop_all[drop_lo[t]:drop_lo[t + 1]] = drop_parts[t]
-    # Targets whose reaches meet: only they can move each other's strata (_clear).
+                        out.vmax[p] += hi
+                        out.vmin[p] += lo_
+    return out
+
+
+@njit
+def _members(rec: Targets, grid, cache: Cache, pos: np.ndarray, t: int, geo: Geometry,
+             ranges: Ranges, marks: Marks, eps: float) -> tuple:
+    """Target ``t``'s points within reach by class (module docstring): the dropped points, and
+    the kept ones with their smallest share and bound ``T_i`` (``inf``: shared). Adds what the
+    dropped points neglect to ``marks``. Returns ``(members, low, tb, n_shared, t_max,
+    dropped)``, ``t_max`` the largest solo bound."""
+    k = pos.shape[0]
+    n_visits = ranges.base[t + 1] - ranges.base[t]
+    members = np.empty(n_visits, dtype=np.int64)
+    low = np.empty(n_visits)
+    tb = np.empty(n_visits)
+    dr = np.empty(n_visits, dtype=np.int64)
+    n = 0
+    visit = ranges.base[t]
+    n_drop = 0
+    n_shared = 0
+    t_max = 0.0
+    i0, i1, j0, j1 = cell_span(grid, pos[t, 0], pos[t, 1], geo.reach[t])
+    for iy in range(j0, j1 + 1):
+        for ix in range(i0, i1 + 1):
+            cj = iy * grid.nx + ix
+            for p in range(grid.start[cj], grid.start[cj + 1]):
+                if not _within(cache.zx[p], cache.zy[p], pos[t, 0], pos[t, 1], geo.reach[t]):
+                    continue
+                dx, dy = cache.zx[p] - pos[t, 0], cache.zy[p] - pos[t, 1]
+                hi, lo_ = ranges.hi[visit], ranges.lo[visit]
+                visit += 1
+                c = cache.c[p]
+                # The sums less t's own, with a margin for their rounding.
+                margin = 4.0 * k * 2.0**-52 * ranges.vmax[p]
+                others_max = max(ranges.vmax[p] - hi, 0.0) + margin
+                others_min = max(ranges.vmin[p] - lo_ - margin, 0.0)
+                if hi <= eps * (c + others_min):
+                    # t's share is negligible against the rest of the intensity there.
+                    if hi > 0.0:
+                        marks.slack[t] += hi / (c + others_min)
+                        marks.dropped_max[p] += hi
+                    dr[n_drop] = p
+                    n_drop += 1
+                    continue
+                members[n] = p
+                low[n] = lo_
+                if others_max > eps * (c + lo_) or marks.owner[p] >= 0:
+                    tb[n] = math.inf  # shared: always summed exactly
+                    n_shared += 1
+                else:
+                    d = math.sqrt(quad(rec, t, dx, dy))
+                    tb[n] = _solo_bound(d + geo.rho[t], geo.scale[t], hi, lo_, c)
+                    t_max = max(t_max, tb[n])
+                n += 1
+    return members[:n], low[:n], tb[:n], n_shared, t_max, dr[:n_drop].copy()
+
+
+@njit
+def _split(members: np.ndarray, low: np.ndarray, tb: np.ndarray, cut: float, t: int,
+           owner: np.ndarray) -> tuple:
+    """Target ``t``'s kept points split at the strata's ``cut``: the exact stratum with the
+    points' smallest shares, and the rows with their bounds, which ``t`` then owns. Returns
+    ``(exact, exact_low, rows, row_bound, largest row bound)``."""
+    n = members.shape[0]
+    n_exact = 0
+    for j in range(n):
+        if _summed(tb[j], cut):
+            n_exact += 1
+    ex = np.empty(n_exact, dtype=np.int64)
+    exl = np.empty(n_exact)
+    rw = np.empty(n - n_exact, dtype=np.int64)
+    rb = np.empty(n - n_exact)
+    a_, b_ = 0, 0
+    rest = 0.0
+    for j in range(n):
+        if _summed(tb[j], cut):
+            ex[a_] = members[j]
+            exl[a_] = low[j]
+            a_ += 1
+        else:
+            rw[b_] = members[j]
+            rb[b_] = tb[j]
+            owner[members[j]] = t
+            b_ += 1
+            rest = max(rest, tb[j])
+    return ex, exl, rw, rb, rest
+
+
+@njit
+def _offsets(parts) -> np.ndarray:
+    lo = np.zeros(len(parts) + 1, dtype=np.int64)
+    for t in range(len(parts)):
+        lo[t + 1] = lo[t] + parts[t].shape[0]
+    return lo
+
+
+@njit
+def _fill(parts, lo: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``out`` holding the parts one after the other, part ``t`` at ``lo[t]:lo[t + 1]``."""
+    for t in range(len(parts)):
+        out[lo[t]:lo[t + 1]] = parts[t]
+    return out
+
+
+@njit
+def _coupling(pos: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """Whether the reaches of each two targets meet: only then can they move each other's
+    strata (:func:`_clear`)."""
+    k = pos.shape[0]
     coupled = np.zeros((k, k), dtype=np.bool_)
     for t in range(k):
         for q in range(k):
             gap = reach[t] + reach[q]
             coupled[t, q] = ((pos[t, 0] - pos[q, 0]) ** 2 + (pos[t, 1] - pos[q, 1]) ** 2
                              <= gap * gap)
-    # The rule's error probability after what the decisions neglect (module docstring).
-    delta = np.empty(k)
-    for t in range(k):
-        delta[t] = cfg.delta - 2.0 * ((lo[t + 1] - lo[t]) * eps + slack[t])
-    nr = lo[k]
-    rows = np.empty((nr, ROW_WIDTH))
+    return coupled
+
+
+@njit
+def _proxy_rows(rec: Targets, cache: Cache, pos: np.ndarray, lo: np.ndarray,
+                rows_idx: np.ndarray) -> tuple:
+    """The subsampled rows (point, clutter intensity, proxy numbers at ``p^_t``) and each
+    target's column sums of the proxy numbers."""
+    k = pos.shape[0]
+    rows = np.empty((lo[k], ROW_WIDTH))
     sums = np.zeros((k, 5))
-    sched_lo = np.zeros(k + 1, dtype=np.int64)
-    end_parts = []
-    log_parts = []
     for t in range(k):
         p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
         for r in range(lo[t], lo[t + 1]):
@@ -436,22 +461,90 @@ def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.nda
             row[RG0 + 4] = b * gy * gy - w * p11
             for c in range(5):
                 sums[t, c] += row[RG0 + c]
-        # (A target left below delta / 2 is never subsampled: its schedule is not read.)
+    return rows, sums
+
+
+@njit
+def _schedules(lo: np.ndarray, delta: np.ndarray, cfg: SubConfig) -> tuple:
+    """Every target's look schedule, ``(sched_lo, ends, logs)`` (:class:`Strata`). A target left
+    below ``delta / 2`` is never subsampled: its schedule is not read."""
+    k = delta.shape[0]
+    end_parts = []
+    log_parts = []
+    for t in range(k):
         ends, logs = look_schedule(lo[t + 1] - lo[t], cfg.first_batch, cfg.gamma,
                                    max(delta[t], 0.5 * cfg.delta), cfg.p)
         end_parts.append(ends)
         log_parts.append(logs)
-        sched_lo[t + 1] = sched_lo[t] + ends.shape[0]
-    all_ends = np.empty(sched_lo[k], dtype=np.int64)
-    all_logs = np.empty(sched_lo[k])
+    sched_lo = _offsets(end_parts)
+    all_ends = _fill(end_parts, sched_lo, np.empty(sched_lo[k], dtype=np.int64))
+    all_logs = _fill(log_parts, sched_lo, np.empty(sched_lo[k]))
+    return sched_lo, all_ends, all_logs
+
+
+@njit(cache=True)
+def build_strata(rec: Targets, grid, cache: Cache, pos: np.ndarray, hess: np.ndarray,
+                 active: np.ndarray, cfg: SubConfig) -> Strata:
+    """The strata of every target whose moves may be subsampled (``active[t]``), expanded at
+    ``pos`` (K, 2), with the surrogate's Hessian ``hess`` for the balls (module docstring)."""
+    k, m = pos.shape[0], cache.zx.shape[0]
+    eps = influence(cfg.delta, m)
+    geo = _geometry(rec, hess)
+    ranges = _share_ranges(rec, grid, cache, pos, geo)
+    marks = Marks(np.full(m, -1, dtype=np.int64), np.zeros(m), np.zeros(k))
+    exact_parts = []
+    exact_low = []
+    row_parts = []
+    bound_parts = []
+    drop_parts = []
+    bound = np.zeros(k)
     for t in range(k):
-        all_ends[sched_lo[t]:sched_lo[t + 1]] = end_parts[t]
-        all_logs[sched_lo[t]:sched_lo[t + 1]] = log_parts[t]
-    perm = np.arange(nr)
-    stamp = np.full(nr, -1, dtype=np.int64)
-    return Strata(exact_lo, exact_all, lo, rows, rows_idx, np.empty(nr), np.empty(nr), stamp,
-                  perm, owner, sums, row_bound, bound, ball, sched_lo, all_ends, all_logs,
-                  drop_lo, drop_all, slack, delta, eps, reach, coupled)
+        if not (active[t] and math.isfinite(geo.ball[t])):
+            exact_parts.append(np.empty(0, dtype=np.int64))
+            exact_low.append(np.empty(0))
+            row_parts.append(np.empty(0, dtype=np.int64))
+            bound_parts.append(np.empty(0))
+            drop_parts.append(np.empty(0, dtype=np.int64))
+            continue
+        members, low, tb, n_shared, t_max, dropped = _members(
+            rec, grid, cache, pos, t, geo, ranges, marks, eps
+        )
+        n = members.shape[0]
+        cut = _strata_cut(tb, t_max, n - n_shared) if cfg.strata else math.inf
+        ex, exl, rw, rb, rest = _split(members, low, tb, cut, t, marks.owner)
+        bound[t] = rest
+        exact_parts.append(ex)
+        exact_low.append(exl)
+        row_parts.append(rw)
+        bound_parts.append(rb)
+        drop_parts.append(dropped)
+    # A point of E_t that another target drops may hold that target's stale share
+    # (module docstring): bound what it can do to t's terms.
+    slack = marks.slack
+    for t in range(k):
+        ex, exl = exact_parts[t], exact_low[t]
+        for j in range(ex.shape[0]):
+            p = ex[j]
+            if marks.dropped_max[p] > 0.0:
+                slack[t] += marks.dropped_max[p] / (
+                    cache.c[p] + max(ranges.vmin[p] - exl[j], 0.0)
+                )
+    exact_lo, lo, drop_lo = _offsets(exact_parts), _offsets(row_parts), _offsets(drop_parts)
+    exact_all = _fill(exact_parts, exact_lo, np.empty(exact_lo[k], dtype=np.int64))
+    rows_idx = _fill(row_parts, lo, np.empty(lo[k], dtype=np.int64))
+    row_bound = _fill(bound_parts, lo, np.empty(lo[k]))
+    drop_all = _fill(drop_parts, drop_lo, np.empty(drop_lo[k], dtype=np.int64))
+    # The rule's error probability after what the decisions neglect (module docstring).
+    delta = np.empty(k)
+    for t in range(k):
+        delta[t] = cfg.delta - 2.0 * ((lo[t + 1] - lo[t]) * eps + slack[t])
+    rows, sums = _proxy_rows(rec, cache, pos, lo, rows_idx)
+    sched_lo, all_ends, all_logs = _schedules(lo, delta, cfg)
+    nr = lo[k]
+    return Strata(exact_lo, exact_all, lo, rows, rows_idx, np.empty(nr), np.empty(nr),
+                  np.full(nr, -1, dtype=np.int64), np.arange(nr), marks.owner, sums, row_bound,
+                  bound, geo.ball, sched_lo, all_ends, all_logs, drop_lo, drop_all, slack, delta,
+                  eps, geo.reach, _coupling(pos, geo.reach))
 
 
 @njit(inline="always")
@@ -512,10 +605,46 @@ def _strata_cut(tb: np.ndarray, t_max: float, n_solo: int) -> float:
     return best_cut
 
 
+class Sync(NamedTuple):
+    """How current each target's cache entries are: ``tgen[t]`` counts ``t``'s accepted moves,
+    its entries were all last brought up to date at generation ``synced[t]``, and a point that
+    another target's rows hold was last resynced at ``seen[p]`` (module docstring)."""
+
+    tgen: np.ndarray
+    synced: np.ndarray
+    seen: np.ndarray
+
+
+class Scratch(NamedTuple):
+    """A scan's buffers for subsampled decisions: uniforms drawn in bulk (``ubuf``, read at
+    ``cursor[0]``), the residuals of the rows drawn (``rbuf``) and the move's proxy
+    coefficients (``coef``, :func:`~smcmc.kernels.proxy.move_coefficients`)."""
+
+    ubuf: np.ndarray
+    cursor: np.ndarray
+    rbuf: np.ndarray
+    coef: np.ndarray
+
+
+class Frame(NamedTuple):
+    """What a scan's moves read and update: the targets, the grid, the intensity cache, the
+    strata, the observation matrix ``h`` and the expansion points ``pos`` (K, 2)."""
+
+    rec: Targets
+    grid: Grid
+    cache: Cache
+    st: Strata
+    h: np.ndarray
+    pos: np.ndarray
+
+
+#: A scan's counters (:class:`MultiSubsampledScan`), by their index in its int64 array.
+EVALUATIONS, CORRECTED, SCREEN_ACCEPTED, SUBSAMPLED, DRAWN, REFRESHES, DISAGREEMENTS = range(7)
+
+
 @njit(inline="always")
 def _exact_part(rec: Targets, cache: Cache, st: Strata, t: int, n0: float, n1: float,
-                x: np.ndarray, h: np.ndarray, tgen: np.ndarray, synced: np.ndarray,
-                seen: np.ndarray) -> float:
+                x: np.ndarray, h: np.ndarray, sync: Sync) -> float:
     """``sum_i dl_i`` over target ``t``'s exact stratum for ``t`` moved to ``(n0, n1)``, the
     new entries in the cache's scratch (as :func:`~smcmc.kernels.multitarget.
     one_target_ratio`, its cancellation rule included). A point that another target's rows hold
@@ -523,6 +652,7 @@ def _exact_part(rec: Targets, cache: Cache, st: Strata, t: int, n0: float, n1: f
     subsampled moves have moved it since (module docstring)."""
     u, s_cur = cache.u, cache.s
     exact = st.exact
+    tgen, synced, seen = sync.tgen, sync.synced, sync.seen
     total = 0.0
     for j in range(st.exact_lo[t], st.exact_lo[t + 1]):
         p = exact[j]
@@ -594,9 +724,10 @@ def _refresh_point(rec: Targets, cache: Cache, t: int, p: int, c0: float, c1: fl
 
 @njit(inline="always")
 def _sync_all(rec: Targets, cache: Cache, st: Strata, x: np.ndarray, h: np.ndarray,
-              tgen: np.ndarray, synced: np.ndarray) -> int:
+              sync: Sync) -> int:
     """Refresh every target whose subsampled moves left its rows' cache entries behind.
     Returns the logarithms computed."""
+    tgen, synced = sync.tgen, sync.synced
     n = 0
     for q in range(tgen.shape[0]):
         if tgen[q] != synced[q]:
@@ -612,10 +743,10 @@ def _solo_term(rec: Targets, t: int, row: np.ndarray, p0: float, p1: float) -> f
 
 
 @njit(inline="always")
-def _subsample(rec: Targets, st: Strata, t: int, gen: int, c0: float, c1: float, n0: float,
-               n1: float, coef: np.ndarray, psi: float, rng_bound: float, ubuf: np.ndarray,
-               cursor: np.ndarray, rbuf: np.ndarray, rng) -> tuple[bool, int, int]:
-    """Adaptive subsampling of ``R_t`` (Algorithm 3): is ``mean_i r_i > psi``? Draws without
+def _subsample(rec: Targets, st: Strata, t: int, gen: int, here: tuple, there: tuple,
+               psi: float, rng_bound: float, scratch: Scratch, rng) -> tuple[bool, int, int]:
+    """Adaptive subsampling of ``R_t`` (Algorithm 3) for target ``t`` moved from ``here`` to
+    ``there`` (positions): is ``mean_i r_i > psi``? Draws without
     replacement in the segment's scheduled batches and stops at the first look whose empirical
     Bernstein half-width, widened by what the rows' terms neglect (``influence`` and
     ``slack[t]`` over the rows), separates the running mean from ``psi``, or when every row is
@@ -625,7 +756,10 @@ def _subsample(rec: Targets, st: Strata, t: int, gen: int, c0: float, c1: float,
     a = st.lo[t]
     m = st.lo[t + 1] - a
     s0 = st.sched_lo[t]
+    c0, c1 = here
+    n0, n1 = there
     perm, rows, cur, stamp, prop = st.perm, st.rows, st.cur, st.stamp, st.prop
+    ubuf, cursor, rbuf, coef = scratch.ubuf, scratch.cursor, scratch.rbuf, scratch.coef
     c_0, c_1, c_2, c_3, c_4 = coef[0], coef[1], coef[2], coef[3], coef[4]
     neglected = st.influence + st.slack[t] / m
     s = 0
@@ -708,6 +842,116 @@ def _in_ball(pos: np.ndarray, ball: np.ndarray, t: int, q0: float, q1: float) ->
     return (q0 - pos[t, 0]) ** 2 + (q1 - pos[t, 1]) ** 2 <= ball[t] * ball[t]
 
 
+@njit(inline="always")
+def _subsampled_stage(fr: Frame, t: int, walk, approx: float, log_u2: float, sync: Sync,
+                      scratch: Scratch, counts: np.ndarray, audit: bool, rng) -> tuple:
+    """The second stage of a one-target move inside the balls: the exact stratum summed, the
+    rows subsampled (module docstring); with ``audit``, the exact decision too. Returns
+    ``(accepted, rows drawn)``."""
+    rec, cache, st, h, pos = fr.rec, fr.cache, fr.st, fr.h, fr.pos
+    c0, c1 = block_position(h, walk.x, t)
+    n0, n1 = block_position(h, walk.xs, t)
+    n_exact = st.exact_lo[t + 1] - st.exact_lo[t]
+    exact_sum = _exact_part(rec, cache, st, t, n0, n1, walk.x, h, sync)
+    coef = scratch.coef
+    move_coefficients(2, c0, c1, n0, n1, pos[t, 0], pos[t, 1], coef)
+    sub_proxy = 0.0
+    for c in range(5):
+        sub_proxy += st.sums[t, c] * coef[c]
+    fixed = exact_sum - approx + sub_proxy
+    n_sub = st.lo[t + 1] - st.lo[t]
+    counts[EVALUATIONS] += n_exact
+    counts[CORRECTED] += n_exact
+    counts[SUBSAMPLED] += 1
+    if n_sub == 0:
+        ok = fixed > log_u2
+        s_drawn = 0
+    else:
+        bound = residual_range(2, st.bound[t], c0, c1, n0, n1, pos[t, 0], pos[t, 1])
+        ok, s_drawn, ev = _subsample(rec, st, t, sync.tgen[t], (c0, c1), (n0, n1),
+                                     (log_u2 - fixed) / n_sub, bound, scratch, rng)
+        counts[EVALUATIONS] += ev
+        counts[CORRECTED] += s_drawn
+        counts[DRAWN] += s_drawn
+    if audit:
+        _sync_all(rec, cache, st, walk.x, h, sync)
+        full, _, _ = one_target_ratio(rec, fr.grid, cache, t, c0, c1, n0, n1)
+        if (full - approx > log_u2) != ok:
+            counts[DISAGREEMENTS] += 1
+        # The exact ratio rewrote the scratch with the same values at E_t: the stratum's
+        # entries are recomputed all the same, in case it did not.
+        _exact_part(rec, cache, st, t, n0, n1, walk.x, h, sync)
+    return ok, s_drawn
+
+
+@njit(inline="always")
+def _commit_subsampled(cache: Cache, st: Strata, t: int, s_drawn: int, sync: Sync) -> None:
+    """An accepted subsampled move: its exact stratum committed, the rows drawn stamped with the
+    target's next generation (module docstring)."""
+    _commit_exact(cache, t, st.exact, st.exact_lo[t], st.exact_lo[t + 1])
+    sync.tgen[t] += 1
+    a = st.lo[t]
+    for j in range(s_drawn):
+        r = st.perm[a + j]
+        st.cur[r] = st.prop[a + j]
+        st.stamp[r] = sync.tgen[t]
+    if st.lo[t + 1] == a and st.drop_lo[t + 1] == st.drop_lo[t]:
+        sync.synced[t] = sync.tgen[t]  # no rows, no drops: every entry is committed
+
+
+@njit(inline="always")
+def _subsampled_move(fr: Frame, kind: int, t: int, walk, out: np.ndarray, n_out: int,
+                     delta: float) -> bool:
+    """Whether a screened move is decided by subsampling: a one-target move of a target with
+    a ball and its rule's delta, whose strata hold (:func:`_clear`), proposed inside its ball."""
+    st = fr.st
+    if not (not is_all_block(kind) and math.isfinite(st.ball[t]) and st.delta[t] >= 0.5 * delta
+            and (n_out == 0 or _clear(fr.rec, st, t, out, fr.pos, walk.x, fr.h))):
+        return False
+    n0, n1 = block_position(fr.h, walk.xs, t)
+    return _in_ball(fr.pos, st.ball, t, n0, n1)
+
+
+@njit(inline="always")
+def _exact_stage(fr: Frame, kind: int, t: int, walk, gen: int, sync: Sync,
+                 counts: np.ndarray) -> tuple:
+    """The exact indexed ratio of a move (cache generation ``gen``), the cache entries it reads
+    brought up to date first. Returns ``(ratio, cells)`` for :func:`_accept_exact`."""
+    n_sync = _sync_all(fr.rec, fr.cache, fr.st, walk.x, fr.h, sync)
+    counts[EVALUATIONS] += n_sync
+    counts[REFRESHES] += n_sync > 0
+    ratio, n, visited = move_ratio(fr.rec, fr.grid, fr.cache, kind, t, walk, fr.h, gen)
+    counts[EVALUATIONS] += visited
+    counts[CORRECTED] += visited
+    return ratio, n
+
+
+@njit(inline="always")
+def _accept_exact(fr: Frame, kind: int, t: int, n: int, walk, sync: Sync) -> None:
+    """A move accepted on the exact ratio: its cache entries committed and the moved targets'
+    entries all current at their next generation."""
+    commit_move(fr.grid, fr.cache, kind, t, n)
+    accept_move(kind, t, walk)
+    for q in range(sync.tgen.shape[0]):
+        if is_all_block(kind) or q == t:
+            sync.tgen[q] += 1
+            sync.synced[q] = sync.tgen[q]
+
+
+@njit(inline="always")
+def _mid_burn_guard(guarded: np.ndarray, passed: np.ndarray, accepted: np.ndarray,
+                    guard: float) -> int:
+    """The guard's second criterion at mid burn-in: a target whose second stages accepted less
+    than a fraction ``guard`` of its passes is guarded from then on. Returns how many targets
+    it guarded."""
+    n = 0
+    for t in range(guarded.shape[0]):
+        if guarded[t] == 0 and passed[t] > 0 and accepted[t] < guard * passed[t]:
+            guarded[t] = 2
+            n += 1
+    return n
+
+
 @njit(cache=True)
 def multi_subsampled_scan(
     prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motion, chain: Chain,
@@ -734,49 +978,32 @@ def multi_subsampled_scan(
     accepted = np.zeros(n_moves, dtype=np.int64)
     screened = np.zeros(n_moves, dtype=np.int64)
     walk = new_walk(k)
-    grid, cache, pos, g, hess, nb_lo, nb, guarded, evaluations = screen_start(
+    grid, cache, pos, g, hess, nb_lo, nb, guarded, start_evaluations = screen_start(
         prev, zx, zy, motion, rec, cfg.guard, MODE_TOL, walk, rng
     )
-    active = guarded == 0
-    st = build_strata(rec, grid, cache, pos, hess, active, cfg)
-    exact_points = st.exact_lo[k]
-    sampled_points = st.lo[k]
-    # A target's generation counts its accepted moves; its cache entries were all last brought
-    # up to date at generation ``synced``, a point of its rows at ``seen`` (its last resync).
-    # The chain starts at the expansion point, whose entries the cache holds.
-    tgen = np.zeros(k, dtype=np.int64)
-    synced = np.zeros(k, dtype=np.int64)
-    seen = np.zeros(zx.shape[0], dtype=np.int64)
+    counts = np.zeros(7, dtype=np.int64)
+    counts[EVALUATIONS] = start_evaluations
+    st = build_strata(rec, grid, cache, pos, hess, guarded == 0, cfg)
+    fr = Frame(rec, grid, cache, st, h, pos)
+    # The chain starts at the expansion point, whose entries the cache holds: generation 0.
+    sync = Sync(np.zeros(k, dtype=np.int64), np.zeros(k, dtype=np.int64),
+                np.zeros(zx.shape[0], dtype=np.int64))
+    scratch = Scratch(np.empty(UNIFORM_BLOCK), np.full(1, UNIFORM_BLOCK, dtype=np.int64),
+                      np.empty(max(st.lo[k], 1)), np.zeros(5))
     out = np.zeros(k, dtype=np.bool_)
     n_out = _outside(pos, st.ball, walk.x, h, out)
-    ubuf = np.empty(UNIFORM_BLOCK)
-    cursor = np.zeros(1, dtype=np.int64)
-    cursor[0] = UNIFORM_BLOCK
-    rbuf = np.empty(max(sampled_points, 1))
-    coef = np.zeros(5)
     passed_t = np.zeros(k, dtype=np.int64)
     accepted_t = np.zeros(k, dtype=np.int64)
-    n_guarded = 0
-    for t in range(k):
-        n_guarded += guarded[t] > 0
+    n_guarded = np.count_nonzero(guarded)
     half = n_burn // 2
     d = np.zeros(2 * k)
     dn = np.zeros(2 * k)
     dlast = np.full(1, -1, dtype=np.int64)
     _deviations(walk.x, h, pos, d)
     gen = 0
-    corrected = 0
-    screen_accepted = 0
-    subsampled = 0
-    drawn = 0
-    refreshes = 0
-    disagreements = 0
     for it in range(n_iter):
         if it == half and cfg.guard > 0.0 and half > 0:
-            for t in range(k):
-                if guarded[t] == 0 and passed_t[t] > 0 and accepted_t[t] < cfg.guard * passed_t[t]:
-                    guarded[t] = 2
-                    n_guarded += 1
+            n_guarded += _mid_burn_guard(guarded, passed_t, accepted_t, cfg.guard)
         for mv in range(n_moves):
             kind, t = moves[mv, 0], moves[mv, 1]
             threshold = propose_move(kind, t, prev, motion, chol_prop, walk, rng)
@@ -790,95 +1017,37 @@ def multi_subsampled_scan(
                     continue
                 screened[mv] += 1
                 log_u2 = np.log(rng.random())
-            sub = False
-            n0 = n1 = 0.0
-            if (screen and not is_all_block(kind) and math.isfinite(st.ball[t])
-                    and st.delta[t] >= 0.5 * cfg.delta
-                    and (n_out == 0 or _clear(rec, st, t, out, pos, walk.x, h))):
-                n0, n1 = block_position(h, walk.xs, t)
-                sub = _in_ball(pos, st.ball, t, n0, n1)
-            if sub:
-                c0, c1 = block_position(h, walk.x, t)
-                e0, e1 = pos[t, 0], pos[t, 1]
-                ea, eb = st.exact_lo[t], st.exact_lo[t + 1]
-                exact_sum = _exact_part(rec, cache, st, t, n0, n1, walk.x, h, tgen, synced,
-                                        seen)
-                move_coefficients(2, c0, c1, n0, n1, e0, e1, coef)
-                sub_proxy = 0.0
-                for c in range(5):
-                    sub_proxy += st.sums[t, c] * coef[c]
-                fixed = exact_sum - approx + sub_proxy
-                n_sub = st.lo[t + 1] - st.lo[t]
-                evaluations += eb - ea
-                corrected += eb - ea
-                subsampled += 1
-                if n_sub == 0:
-                    ok = fixed > log_u2
-                    s_drawn = 0
-                else:
-                    bound = residual_range(2, st.bound[t], c0, c1, n0, n1, e0, e1)
-                    ok, s_drawn, ev = _subsample(
-                        rec, st, t, tgen[t], c0, c1, n0, n1, coef, (log_u2 - fixed) / n_sub,
-                        bound, ubuf, cursor, rbuf, rng,
-                    )
-                    evaluations += ev
-                    corrected += s_drawn
-                    drawn += s_drawn
-                if cfg.audit:
-                    _sync_all(rec, cache, st, walk.x, h, tgen, synced)
-                    full, _, _ = one_target_ratio(rec, grid, cache, t, c0, c1, n0, n1)
-                    if (full - approx > log_u2) != ok:
-                        disagreements += 1
-                    # The exact ratio rewrote the scratch with the same values at E_t: the
-                    # stratum's entries are recomputed all the same, in case it did not.
-                    _exact_part(rec, cache, st, t, n0, n1, walk.x, h, tgen, synced, seen)
+            if screen and _subsampled_move(fr, kind, t, walk, out, n_out, cfg.delta):
+                ok, s_drawn = _subsampled_stage(fr, t, walk, approx, log_u2, sync, scratch,
+                                                counts, cfg.audit, rng)
                 if it < half:
                     passed_t[t] += 1
                     accepted_t[t] += ok
                 if ok:
-                    screen_accepted += 1
-                    _commit_exact(cache, t, st.exact, ea, eb)
-                    tgen[t] += 1
-                    a = st.lo[t]
-                    for j in range(s_drawn):
-                        r = st.perm[a + j]
-                        st.cur[r] = st.prop[a + j]
-                        st.stamp[r] = tgen[t]
-                    if n_sub == 0 and st.drop_lo[t + 1] == st.drop_lo[t]:
-                        synced[t] = tgen[t]  # no rows, no drops: every entry is committed
+                    counts[SCREEN_ACCEPTED] += 1
+                    _commit_subsampled(cache, st, t, s_drawn, sync)
                     accept_move(kind, t, walk)
                     accept_deviations(kind, t, d, dn)
                     accepted[mv] += 1
                 continue
-            # The exact indexed ratio: its cache entries must be current.
-            n_sync = _sync_all(rec, cache, st, walk.x, h, tgen, synced)
-            evaluations += n_sync
-            refreshes += n_sync > 0
             gen += 1
-            ratio, n, visited = move_ratio(rec, grid, cache, kind, t, walk, h, gen)
-            evaluations += visited
-            corrected += visited
+            ratio, n = _exact_stage(fr, kind, t, walk, gen, sync, counts)
             ok = ratio - approx > log_u2 if screen else ratio > threshold
             if screen and it < half and not is_all_block(kind):
                 passed_t[t] += 1
                 accepted_t[t] += ok
-            if ok:
-                if screen:
-                    screen_accepted += 1
-                commit_move(grid, cache, kind, t, n)
-                accept_move(kind, t, walk)
-                _deviations(walk.x, h, pos, d)
-                dlast[0] = -1
-                accepted[mv] += 1
-                for q in range(k):
-                    if is_all_block(kind) or q == t:
-                        tgen[q] += 1
-                        synced[q] = tgen[q]
-            else:
+            if not ok:
                 continue
+            counts[SCREEN_ACCEPTED] += screen
+            _accept_exact(fr, kind, t, n, walk, sync)
+            _deviations(walk.x, h, pos, d)
+            dlast[0] = -1
+            accepted[mv] += 1
             n_out = _outside(pos, st.ball, walk.x, h, out)
         if it >= n_burn:
             keep(kept, it - n_burn, walk.x)
-    return MultiSubsampledScan(kept, accepted, screened, evaluations, corrected, screen_accepted,
-                               guarded, subsampled, drawn, exact_points, sampled_points,
-                               refreshes, disagreements)
+    return MultiSubsampledScan(
+        kept, accepted, screened, counts[EVALUATIONS], counts[CORRECTED],
+        counts[SCREEN_ACCEPTED], guarded, counts[SUBSAMPLED], counts[DRAWN], st.exact_lo[k],
+        st.lo[k], counts[REFRESHES], counts[DISAGREEMENTS],
+    )

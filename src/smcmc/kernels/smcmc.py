@@ -234,9 +234,8 @@ def subsampled_scan(
                 x0, x1 = block_position(h, x, 0)
                 xs0, xs1 = block_position(h, xs, 0)
                 psi = threshold / m
-                r_bound = range_bound(
-                    bound_mode, hess_bound, span, x0, x1, xs0, xs1, e0, e1, gstat[2], gstat[3]
-                )
+                r_bound = range_bound(bound_mode, hess_bound, span, (x0, x1), (xs0, xs1),
+                                      (e0, e1), (gstat[2], gstat[3]))
                 proxy_mean = (gstat[0] * (xs0 - x0) + gstat[1] * (xs1 - x1)) / m
                 q = Decision(x0, x1, xs0, xs1, psi, r_bound, proxy_mean)
                 verdict = decide(rec, zx, zy, gx, gy, q, rule, ws, use_cache, rng)

@@ -201,10 +201,10 @@ def merge_batch(
 
 @njit(inline="always")
 def range_bound(
-    mode: int, hess_bound: float, span: float, x0: float, x1: float, xs0: float, xs1: float,
-    e0: float, e1: float, gspan0: float, gspan1: float,
+    mode: int, hess_bound: float, span: float, x: tuple, xs: tuple, e: tuple, gspan: tuple,
 ) -> float:
-    """Upper bound on ``max_i r_i - min_i r_i`` for the move ``x -> x*``.
+    """Upper bound on ``max_i r_i - min_i r_i`` for the move ``x -> x*`` (positions ``Hx``,
+    ``Hx*``, and ``e = x+``, as pairs; ``gspan`` the stored gradients' extents in x and y).
 
     * Taylor (paper eq. (UB)): the first-order remainder ``B(x)`` at distance ``h`` from the
       expansion point ``x+`` obeys ``|B| <= Y h^2 / 2`` (Taylor-Lagrange), and every ``r_i`` is
@@ -215,6 +215,10 @@ def range_bound(
       It wins when the move is far from ``x+`` (Taylor grows quadratically) or ``Sigma`` is
       peaked (``Y`` is large); Taylor wins for local moves near ``x+``.
     """
+    x0, x1 = x
+    xs0, xs1 = xs
+    e0, e1 = e
+    gspan0, gspan1 = gspan
     d0, d1 = xs0 - x0, xs1 - x1
     taylor = hess_bound * ((x0 - e0) ** 2 + (x1 - e1) ** 2 + (xs0 - e0) ** 2 + (xs1 - e1) ** 2)
     if mode == 0:
