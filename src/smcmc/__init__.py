@@ -10,6 +10,7 @@ Public API::
     update = tracker.update(scenario.scans[0])   # one scan at a time
 """
 
+from smcmc._version import __version__
 from smcmc.filters import methods
 from smcmc.io import ScanData, load_scenario, read_scans, save_scenario, write_scans
 from smcmc.metrics import lost_track, nees, position_coverage, position_rmse, subsample_fraction
@@ -29,6 +30,7 @@ __all__ = [
     "TrackResult",
     "Tracker",
     "TrackingModel",
+    "__version__",
     "load_scenario",
     "lost_track",
     "methods",
@@ -43,4 +45,3 @@ __all__ = [
     "write_scans",
 ]
 
-__version__ = "0.1.0"
