@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 import smcmc
-from smcmc.benchmark import machine as bench_machine
+from smcmc.bench.suite import machine as bench_machine
 from smcmc.kernels.likelihood import loglik_sum  # the uniform model's own loop
 
 SCENARIO_SEED = 1

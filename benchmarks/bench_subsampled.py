@@ -19,7 +19,7 @@ import argparse
 import pandas as pd
 
 import smcmc
-from smcmc.benchmark import machine as bench_machine
+from smcmc.bench.suite import machine as bench_machine
 
 
 def machine() -> str:

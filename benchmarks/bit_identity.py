@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 import smcmc
-from smcmc.presets import preset
+from smcmc.data.presets import preset
 
 #: (label, scenario config, track keywords). Small enough to run in well under a minute, and
 #: covering every method, both variants, the guard's paths, empty scans and irregular times.

@@ -18,9 +18,9 @@ import sys
 import numpy as np
 
 import smcmc
-from smcmc.benchmark import scenario_for
+from smcmc.bench.suite import scenario_for
 from smcmc.models import TrackingModel
-from smcmc.multitarget import MultiTargetLikelihood
+from smcmc.models.superposition import MultiTargetLikelihood
 
 SEEDS = 5
 
@@ -34,8 +34,8 @@ def as_one_of_k(scenario):
 
 def main(totals: list[float]) -> None:
     for name in ("standard", "subsampled", "delayed"):
-        smcmc.filters.warm_up(name, {})
-    smcmc.filters.warm_up("delayed", {}, measurement=MultiTargetLikelihood([500.0]))
+        smcmc.tracking.warm.warm_up(name, {})
+    smcmc.tracking.warm.warm_up("delayed", {}, measurement=MultiTargetLikelihood([500.0]))
     for total in totals:
         rows = []
         for s in range(SEEDS):

@@ -13,7 +13,7 @@ import numpy as np
 import smcmc
 import smcmc.experiments.baselines as baselines
 from smcmc import seeds
-from smcmc.presets import preset
+from smcmc.data.presets import preset
 
 SEEDS = 10
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 import smcmc
-from smcmc.presets import preset
+from smcmc.data.presets import preset
 
 SEEDS = 8
 

@@ -34,7 +34,7 @@ from stonesoup.simulator.simple import MultiTargetGroundTruthSimulator
 from stonesoup.types.state import GaussianState
 
 import smcmc
-from smcmc.benchmark import machine
+from smcmc.bench.suite import machine
 from smcmc.interop import _stonesoup_tracker as _wrapper
 from smcmc.interop import stonesoup as sm
 
@@ -129,7 +129,7 @@ def main() -> None:
     parser.add_argument("--methods", nargs="+", default=["subsampled", "standard"])
     args = parser.parse_args()
     for method in args.methods:
-        smcmc.filters.warm_up(method, {})
+        smcmc.tracking.warm.warm_up(method, {})
     feed, build = detections(args.scans, args.seed)
     m = machine()
     print(f"machine: {m['cpu']}, {m['cores']} cores ({os.cpu_count()} visible); "

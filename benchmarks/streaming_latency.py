@@ -23,7 +23,7 @@ import time
 import numpy as np
 
 import smcmc
-from smcmc.filters import warm_up
+from smcmc.tracking.warm import warm_up
 
 #: Scan size -> clutter rate, with the paper's 500 target points a scan.
 CLUTTER_FOR = {2500: 2000.0, 10_000: 9500.0}

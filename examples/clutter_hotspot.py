@@ -3,7 +3,7 @@
 The clutter is a uniform background (0.05 points per unit area, the paper's 2000 over
 [-100, 100]^2) plus a Gaussian bump 40 times denser, centred where the target crosses the
 middle of the region (the default trajectory passes the origin at scan 10). The tracker's
-likelihood knows the map (:class:`smcmc.clutter_map.MappedClutterLikelihood`). Each seed runs
+likelihood knows the map (:class:`smcmc.models.MappedClutterLikelihood`). Each seed runs
 the exact standard sampler, the fast subsampled one (with its decision audit) and exact delayed
 acceptance on the map model, and the standard sampler with the uniform model at the map's mean
 intensity (mis-specified) on the same scans. The subsampled sampler is timed without its audit;
@@ -24,8 +24,8 @@ import numpy as np
 
 import smcmc
 from smcmc import filters
-from smcmc.clutter_map import ClutterMap
 from smcmc.models import PoissonClutterLikelihood, TrackingModel
+from smcmc.models.clutter_map import ClutterMap
 
 BACKGROUND = 0.05  # points per unit area: the paper's lambda_C / A_C
 BUMP = 40.0  # the hot spot's peak is BUMP + 1 times the background

@@ -60,8 +60,8 @@ plt.show()
 # %%
 # The same run as an animation
 # ----------------------------
-# :func:`smcmc.animation.animate` writes a GIF, a frame per scan (``smcmc track --animate``
+# :func:`smcmc.figures.animation.animate` writes a GIF, a frame per scan (``smcmc track --animate``
 # on the command line)::
 #
-#     from smcmc.animation import animate
+#     from smcmc.figures.animation import animate
 #     animate(r, scenario.scans, "track.gif")

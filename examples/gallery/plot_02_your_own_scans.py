@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 import smcmc
-from smcmc.io import read_truth, write_truth
+from smcmc.data.io import read_truth, write_truth
 
 workdir = tempfile.TemporaryDirectory()
 folder = Path(workdir.name)

@@ -3,7 +3,7 @@ Benchmarks: a side-by-side timing
 =================================
 
 Every method on the same scans, one after the other in this process, after each method's
-kernels are compiled (``smcmc.filters.warm_up``), so that numba's compilation is not in the
+kernels are compiled (``smcmc.tracking.warm.warm_up``), so that numba's compilation is not in the
 times. The scenario is the paper's (about 2500 points a scan), shortened to 5 scans and
 ``N = 200``. The figures are printed, not checked: absolute seconds drift with the machine
 and whatever else runs on it, ratios measured side by side much less. The suite behind the
@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import smcmc
-from smcmc.filters import warm_up
+from smcmc.tracking.warm import warm_up
 
 scenario = smcmc.simulate(smcmc.ScenarioConfig(n_steps=5), seed=5)
 configs = {

@@ -13,7 +13,7 @@ the estimates against the truth, with its localisation, missed and false parts.
 import matplotlib.pyplot as plt
 
 import smcmc
-from smcmc.presets import preset
+from smcmc.data.presets import preset
 
 scenarios = {
     "crossing": smcmc.simulate(preset("crossing", n_steps=8), seed=1),

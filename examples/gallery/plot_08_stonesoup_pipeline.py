@@ -48,8 +48,8 @@ from stonesoup.simulator.simple import MultiTargetGroundTruthSimulator
 from stonesoup.types.state import GaussianState
 
 from smcmc import ConstantVelocity
+from smcmc.atomic import atomic_write
 from smcmc.interop import stonesoup as sm
-from smcmc.io import atomic_write
 
 parser = argparse.ArgumentParser(description="smcmc in a Stone Soup pipeline")
 parser.add_argument("out", nargs="?", default="out/stonesoup_pipeline.png",

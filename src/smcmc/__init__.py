@@ -11,14 +11,20 @@ Public API::
 """
 
 from smcmc._version import __version__
+from smcmc.data.io import ScanData, load_scenario, read_scans, save_scenario, write_scans
+from smcmc.data.scenario import Scenario, ScenarioConfig, simulate
 from smcmc.filters import methods
-from smcmc.io import ScanData, load_scenario, read_scans, save_scenario, write_scans
-from smcmc.metrics import lost_track, nees, position_coverage, position_rmse, subsample_fraction
-from smcmc.models import ConstantVelocity, PoissonClutterLikelihood, TrackingModel
-from smcmc.result import TrackResult
-from smcmc.scenario import Scenario, ScenarioConfig, simulate
-from smcmc.streaming import ScanUpdate, Tracker
-from smcmc.tracking import track
+from smcmc.metrics.accuracy import (
+    lost_track,
+    nees,
+    position_coverage,
+    position_rmse,
+    subsample_fraction,
+)
+from smcmc.models.base import ConstantVelocity, PoissonClutterLikelihood, TrackingModel
+from smcmc.tracking.batch import track
+from smcmc.tracking.result import TrackResult
+from smcmc.tracking.streaming import ScanUpdate, Tracker
 
 __all__ = [
     "ConstantVelocity",

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from smcmc import _validation as v
-from smcmc.models import STATE_DIM
+from smcmc.models.base import STATE_DIM
 
 #: Kinds of option: ``bool``, ``int``, ``float``, ``choice`` (one of ``choices``, strings) and
 #: ``cov`` (a positive variance ``V``, meaning ``V I``, or a 4x4 symmetric positive definite

@@ -3,19 +3,20 @@
 A study's ``methods`` list takes, besides every method of :func:`smcmc.track`, the names of
 :data:`BASELINES`. Each baseline declares its options as :class:`~smcmc.options.Option` records
 (checked by the study schema like a method's) and an adapter that tracks a simulated
-:class:`~smcmc.scenario.Scenario` and returns a :class:`~smcmc.result.TrackResult`, so that the
-study's task record, summaries and tables treat it like any other method. They stay out of
+:class:`~smcmc.data.scenario.Scenario` and returns a :class:`~smcmc.tracking.result.TrackResult`,
+so that the study's task record, summaries and tables treat it like any other method. They stay
+out of
 :func:`smcmc.track`'s registry: they are pipelines of other libraries' parts (clustering, then
 Kalman filters), not samplers of the Poisson likelihood, and take none of its options.
 
 ``cluster-track``
-    :func:`smcmc.cluster_track.cluster_track`: each scan clustered (DBSCAN, or k-means with
+    :func:`smcmc.bench.cluster_track.cluster_track`: each scan clustered (DBSCAN, or k-means with
     ``K`` known), the centroids Kalman-filtered with global nearest-neighbour assignment
     (DESIGN.md, "Many targets"). It evaluates no likelihood term: its record has
     ``likelihood_evaluations = 0`` and ``subsample_fraction`` (D) ``= 0``. ``n_iter`` and
     ``n_burn`` do not apply to it. Its prior is the scenario's (the same for every target: a
     scenario whose targets have different prior or measurement covariances is refused, as
-    :func:`~smcmc.cluster_track.cluster_track` takes one of each).
+    :func:`~smcmc.bench.cluster_track.cluster_track` takes one of each).
 """
 
 from __future__ import annotations
@@ -28,11 +29,13 @@ from typing import Any
 
 import numpy as np
 
-from smcmc import seeds
-from smcmc.cluster_track import GATE_99, cluster_track
-from smcmc.metrics import assigned_position_rmse, position_rmse
+from smcmc import filters, seeds
+from smcmc.bench.cluster_track import GATE_99, cluster_track
+from smcmc.data.presets import preset
+from smcmc.data.scenario import simulate
+from smcmc.metrics.accuracy import assigned_position_rmse, position_rmse
 from smcmc.options import Option, resolve
-from smcmc.result import TrackResult
+from smcmc.tracking.result import TrackResult
 
 CLUSTERING = Option(
     "clustering", "choice", "dbscan",
@@ -143,9 +146,6 @@ def _warm_cluster(opts: dict[str, Any]) -> None:
     key = opts["clustering"]
     if key in _WARM:
         return
-    from smcmc.presets import preset
-    from smcmc.scenario import simulate
-
     tiny = simulate(
         preset("parallel", n_steps=2, lambda_target=20.0, lambda_clutter=80.0, separation=5.0),
         seed=0,
@@ -159,7 +159,7 @@ BASELINES: dict[str, Baseline] = {
     "cluster-track": Baseline(
         "cluster-track", _run_cluster, (CLUSTERING, EPS_SDS, MIN_SAMPLES, GATE),
         "cluster each scan (DBSCAN or k-means), then Kalman-filter the centroids with global "
-        "nearest-neighbour assignment (smcmc.cluster_track)",
+        "nearest-neighbour assignment (smcmc.bench.cluster_track)",
         _warm_cluster,
     ),
 }
@@ -197,8 +197,6 @@ def run(name: str, scenario, seed: np.random.SeedSequence, options: dict[str, An
 def _check_names() -> None:
     """A baseline's option must not share a name with an option of :func:`smcmc.track`: the
     study schema keeps one kind and range per option name."""
-    from smcmc import filters
-
     clash = sorted(set(all_options()) & set(filters.all_options()))
     if clash:
         raise ValueError(f"baseline option(s) {', '.join(clash)} also name options of track")

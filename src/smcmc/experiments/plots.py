@@ -21,9 +21,9 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
+from smcmc.atomic import atomic_write
 from smcmc.experiments.study import QUICK_LABEL
 from smcmc.experiments.summary import rmse_per_step, summary_table
-from smcmc.io import atomic_write
 
 _OTHER_STYLES = ("-", "--", "-.", (0, (5, 1, 1, 1, 1, 1)))
 

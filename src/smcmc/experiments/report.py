@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from smcmc.atomic import atomic_write
 from smcmc.experiments import store
 from smcmc.experiments.plots import plot_study
 from smcmc.experiments.study import QUICK_LABEL
@@ -22,7 +23,6 @@ from smcmc.experiments.summary import (
     sweep_rows,
     targets_rows,
 )
-from smcmc.io import atomic_write
 
 FIGURES_DIR = "figures"
 REPORT_FILE = "report.md"

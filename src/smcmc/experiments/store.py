@@ -61,9 +61,9 @@ from typing import Any
 
 import pandas as pd
 
+from smcmc.atomic import atomic_write
 from smcmc.experiments.study import FORMAT_VERSION, Study
 from smcmc.experiments.summary import FINITE_SUMMARIES
-from smcmc.io import atomic_write
 
 try:  # POSIX; elsewhere runs go unlocked (see lock_folder)
     import fcntl

@@ -44,7 +44,7 @@ Several targets
 A setting describes ``K > 1`` targets in one of two ways (both in any table that takes
 scenario parameters: ``[base]``, a setting, ``[quick]``)::
 
-    preset = "parallel"          # a scenario preset of smcmc.presets: crossing, parallel, swarm
+    preset = "parallel"          # a preset of smcmc.data.presets: crossing, parallel, swarm
     separation = 3.0             #   with its own keywords (separation, angle, heading, speed,
     n_targets = 2                #   layout_seed) and any ScenarioConfig field it takes
 
@@ -100,9 +100,10 @@ from typing import Any
 import numpy as np
 
 from smcmc import _validation as v
-from smcmc import filters, presets
+from smcmc import filters
+from smcmc.data import presets
+from smcmc.data.scenario import ScenarioConfig
 from smcmc.experiments import baselines
-from smcmc.scenario import ScenarioConfig
 
 #: Bumped whenever the meaning of a resolved parameter or of a task record changes, so that old
 #: result folders are refused rather than silently mixed with new ones.
@@ -146,7 +147,7 @@ for _f in dataclasses.fields(ScenarioConfig):
 
 
 def _preset_kinds() -> dict[str, str]:
-    """The keywords of the scenario presets (:mod:`smcmc.presets`) that are not
+    """The keywords of the scenario presets (:mod:`smcmc.data.presets`) that are not
     :class:`ScenarioConfig` fields (``separation``, ``layout_seed``, ...), with their kinds,
     read from the presets' signatures; and ``preset`` itself, the preset's name."""
     out = {"preset": "str"}
@@ -697,7 +698,8 @@ def _resolve_setting(study: Study, index: int, setting: Setting) -> ResolvedSett
 
 def _scenario_config(scenario: dict[str, Any], preset: dict[str, Any]) -> ScenarioConfig:
     """The setting's scenario: :class:`ScenarioConfig` of its fields, or with ``preset`` the
-    preset of that name (:func:`smcmc.presets.preset`) given its own keywords and the fields."""
+    preset of that name (:func:`smcmc.data.presets.preset`) given its own keywords and the
+    fields."""
     params = dict(preset)
     name = params.pop("preset", None)
     if name is None:

@@ -25,10 +25,10 @@ import math
 import numpy as np
 import pandas as pd
 
-from smcmc.metrics import position_rmse
+from smcmc.metrics.accuracy import position_rmse
 
 #: Summaries of a task record that a usable run has finite (a ``nan`` NEES is not a failure:
-#: it marks a singular covariance, see :mod:`smcmc.metrics`).
+#: it marks a singular covariance, see :mod:`smcmc.metrics.accuracy`).
 FINITE_SUMMARIES = ("mean_rmse", "subsample_fraction", "likelihood_evaluations", "seconds")
 
 

@@ -27,14 +27,15 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from smcmc import multitarget_metrics as mtm
 from smcmc import seeds
+from smcmc.data.presets import preset
+from smcmc.data.scenario import ScenarioConfig, simulate
 from smcmc.experiments import baselines
-from smcmc.filters import warm_up
-from smcmc.metrics import lost_track, nees, position_coverage
-from smcmc.result import GOSPA_CUTOFF_SDS, TrackResult, to_jsonable
-from smcmc.scenario import ScenarioConfig, simulate
-from smcmc.tracking import track
+from smcmc.metrics import target_sets as mtm
+from smcmc.metrics.accuracy import lost_track, nees, position_coverage
+from smcmc.tracking.batch import track
+from smcmc.tracking.result import GOSPA_CUTOFF_SDS, TrackResult, to_jsonable
+from smcmc.tracking.warm import warm_up
 
 #: Credible levels of the stored coverages ``coverage50`` and ``coverage90``.
 COVERAGE_LEVELS = (0.5, 0.9)
@@ -104,8 +105,8 @@ def run_task(task: Task) -> dict[str, Any]:
         ``mean_rmse``, ``subsample_fraction`` (D), ``likelihood_evaluations``,
         ``gradient_evaluations`` (or None), ``seconds`` (filtering loop only), one
         ``acceptance_<move>`` per move type, and the ``options`` as used (JSON). Calibration
-        (:mod:`smcmc.metrics`): per-scan ``nees`` of the 4-D state (``nan`` where a covariance
-        is singular) and its mean over scans ``nees_mean`` (singular scans left out),
+        (:mod:`smcmc.metrics.accuracy`): per-scan ``nees`` of the 4-D state (``nan`` where a
+        covariance is singular) and its mean over scans ``nees_mean`` (singular scans left out),
         ``coverage50`` and ``coverage90`` (fraction of scans whose true position lies in the
         50 % and 90 % Gaussian credible ellipse), and ``lost``
         (:func:`~smcmc.metrics.lost_track` with its defaults). Records written before these
@@ -195,7 +196,7 @@ def target_metrics(result: TrackResult, config: ScenarioConfig) -> dict[str, Any
     """The multi-target columns of a task record.
 
     ``n_targets`` (``K``); ``gospa``, the mean over scans of the GOSPA distance (``p = 2``,
-    ``alpha = 2``) at the cut-off ``gospa_c`` = :data:`~smcmc.result.GOSPA_CUTOFF_SDS`
+    ``alpha = 2``) at the cut-off ``gospa_c`` = :data:`~smcmc.tracking.result.GOSPA_CUTOFF_SDS`
     measurement sds (the largest over the targets: :attr:`TrackResult.gospa_cutoff`'s), and
     the means over scans of its parts ``gospa_localisation``, ``gospa_missed`` and
     ``gospa_false`` (squared distances: their sum is the scan's distance squared); the
@@ -245,12 +246,10 @@ _WARM_SEVERAL: set[str] = set()
 def warm_up_several(method: str, options: dict[str, Any]) -> None:
     """Load the multi-target kernels of ``method`` with ``options`` on a tiny two-target
     problem, once per process, so that the first timed run of ``K > 1`` targets does not pay
-    for them (:func:`smcmc.filters.warm_up` warms the one-target kernels)."""
+    for them (:func:`smcmc.tracking.warm.warm_up` warms the one-target kernels)."""
     key = method + json.dumps(options, sort_keys=True, default=repr)
     if key in _WARM_SEVERAL:
         return
-    from smcmc.presets import preset
-
     tiny = simulate(
         preset("parallel", n_steps=2, lambda_target=20.0, lambda_clutter=80.0, separation=5.0),
         seed=0,

@@ -4,10 +4,11 @@
 ``delayed`` and ``laplace`` register themselves (:func:`register`) when imported here, each with
 the :class:`~smcmc.options.Option` tuple it takes. Layout:
 
-- :mod:`smcmc.problem`: the validated inputs (:class:`Problem`, :func:`make_problem`);
-- :mod:`smcmc.result`: :class:`TrackResult` and :func:`to_jsonable`;
-- :mod:`smcmc.tracking`: :func:`track`;
-- :mod:`smcmc.filters.registry`: the registry, the one :func:`warm_up` and the README's table;
+- :mod:`smcmc.tracking.problem`: the validated inputs (:class:`Problem`, :func:`make_problem`);
+- :mod:`smcmc.tracking.result`: :class:`TrackResult` and :func:`to_jsonable`;
+- :mod:`smcmc.tracking.batch`: :func:`track`;
+- :mod:`smcmc.filters.registry`: the registry and the README's table;
+- :mod:`smcmc.tracking.warm`: the one :func:`warm_up`;
 - :mod:`smcmc.filters.common`: the per-scan :class:`~smcmc.filters.common.Stepper` every
   method registers, the loop over a problem's scans (:func:`~smcmc.filters.common.run_steps`,
   what :func:`smcmc.track` runs; :class:`smcmc.Tracker` calls the steps one by one) and the
@@ -33,7 +34,6 @@ from smcmc.filters.registry import (
     register,
     resolve_options,
     update_readme,
-    warm_up,
 )
 
 # Registration order is the order of methods(), --help and the README's table.
@@ -54,9 +54,15 @@ from smcmc.filters.common import (  # noqa: E402  isort: skip
     subsample_diagnostics,
 )
 from smcmc.filters.subsampled import VARIANTS  # noqa: E402  isort: skip
-from smcmc.problem import Problem, _motion_matrices, initial_particles, make_problem  # noqa: E402
-from smcmc.result import TrackResult, to_jsonable  # noqa: E402
-from smcmc.tracking import track  # noqa: E402
+from smcmc.tracking.batch import track  # noqa: E402
+from smcmc.tracking.problem import (  # noqa: E402
+    Problem,
+    _motion_matrices,
+    initial_particles,
+    make_problem,
+)
+from smcmc.tracking.result import TrackResult, to_jsonable  # noqa: E402
+from smcmc.tracking.warm import warm_up  # noqa: E402
 
 _SURROGATE = ("order", "newton", "kappa", "rho", "settle", "guard")
 #: Defaults of the paper's subsampling parameters (paper, Section "Parameters").

@@ -7,9 +7,9 @@ import numpy as np
 from smcmc.filters.common import StepOut, Stepper
 from smcmc.filters.registry import register
 from smcmc.kernels.pf import bootstrap_scan
-from smcmc.models import STATE_DIM
+from smcmc.models.base import STATE_DIM
 from smcmc.options import Option
-from smcmc.problem import _motion_matrices, initial_particles, target_blocks
+from smcmc.tracking.problem import _motion_matrices, initial_particles, target_blocks
 
 #: Default particle count of the bootstrap filter.
 DEFAULT_N_PARTICLES = 500

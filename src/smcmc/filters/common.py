@@ -12,9 +12,9 @@ import numpy as np
 
 from smcmc import seeds
 from smcmc.kernels.moves import Chain, default_moves
-from smcmc.models import STATE_DIM
+from smcmc.models.base import STATE_DIM
 from smcmc.options import Option
-from smcmc.problem import Problem, _motion_matrices, initial_particles, target_blocks
+from smcmc.tracking.problem import Problem, _motion_matrices, initial_particles, target_blocks
 
 #: Default refinement random-walk covariance, ``Sigma_q = 0.01 I`` (paper, Section "Parameters").
 DEFAULT_PROPOSAL_VAR = 0.01
@@ -67,9 +67,9 @@ class Stepper:
 
     A method registers a factory ``make(setup, n_iter, n_burn, opts) -> Stepper``
     (:func:`smcmc.filters.register`); ``setup`` holds ``model``, ``prior_mean``, ``prior_cov``
-    and ``n_targets`` (a :class:`~smcmc.problem.Problem` does). :func:`run_steps` is the outer
-    loop over a whole problem (what :func:`smcmc.track` runs) and
-    :class:`smcmc.streaming.Tracker` calls :meth:`step` one scan at a time: both give the same
+    and ``n_targets`` (a :class:`~smcmc.tracking.problem.Problem` does). :func:`run_steps` is
+    the outer loop over a whole problem (what :func:`smcmc.track` runs) and
+    :class:`smcmc.Tracker` calls :meth:`step` one scan at a time: both give the same
     numbers, since a scan's randomness is its own stream ``seeds.generator(base, SCAN, k)``.
 
     The state between scans is a dict of float64 arrays (the particles, or a Gaussian's mean

@@ -7,7 +7,7 @@ import numpy as np
 from smcmc.filters.common import StepOut, Stepper
 from smcmc.filters.registry import register
 from smcmc.kalman import kalman_scan
-from smcmc.models import STATE_DIM
+from smcmc.models.base import STATE_DIM
 
 
 def _check_no_clutter(opts: dict, problem) -> None:

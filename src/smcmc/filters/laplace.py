@@ -34,7 +34,7 @@ from smcmc.kernels.laplace import (
     LAPLACE_TOL,
     laplace_scan,
 )
-from smcmc.models import STATE_DIM
+from smcmc.models.base import STATE_DIM
 from smcmc.options import Option
 
 #: ``newton`` of ``method="laplace"``: as many ascent steps as the fast sampler's mode search;

@@ -18,9 +18,9 @@ from smcmc.kernels.multitarget import (
     multi_standard_scan,
     target_moves,
 )
-from smcmc.multitarget import targets_record
+from smcmc.models.superposition import targets_record
 from smcmc.options import Option
-from smcmc.problem import on_k_target_kernels
+from smcmc.tracking.problem import on_k_target_kernels
 
 INDEX = Option(
     "index", "bool", True,

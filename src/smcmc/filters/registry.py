@@ -7,15 +7,15 @@ the study schema, ``smcmc bench`` and the README's options table read :func:`dec
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from smcmc.filters.common import run_steps
 from smcmc.options import Option, resolve
-from smcmc.problem import Problem, n_targets_of, on_k_target_kernels
+from smcmc.tracking.problem import Problem, n_targets_of, on_k_target_kernels
 
 Runner = Callable[[Problem, np.random.SeedSequence, int, int, dict, Callable], dict]
 #: ``make(setup, n_iter, n_burn, options) -> Stepper`` (:class:`smcmc.filters.common.Stepper`).
@@ -43,9 +43,9 @@ class Method:
         ``check(options, problem)``: checks that need the problem (after the options').
     stepper : callable, optional
         ``stepper(setup, n_iter, n_burn, options) -> Stepper``: the method scan by scan
-        (:class:`~smcmc.filters.common.Stepper`), what :class:`smcmc.streaming.Tracker` runs;
+        (:class:`~smcmc.filters.common.Stepper`), what :class:`smcmc.Tracker` runs;
         ``setup`` has the ``model``, ``prior_mean``, ``prior_cov`` and ``n_targets`` of a
-        :class:`~smcmc.problem.Problem`.
+        :class:`~smcmc.tracking.problem.Problem`.
     """
 
     name: str
@@ -90,8 +90,6 @@ def register(
 
 
 def _runner_of(make: StepperFactory) -> Runner:
-    from smcmc.filters.common import run_steps
-
     def runner(problem: Problem, base, n_iter: int, n_burn: int, opts: dict, tick) -> dict:
         return run_steps(make(problem, n_iter, n_burn, opts), problem, base, tick)
 
@@ -176,51 +174,6 @@ def _check_consistent() -> None:
                     f"option {o.name!r} of method {m.name!r} differs in kind, range, choices or "
                     "flag from its first declaration"
                 )
-
-
-# ----------------------------------------------------------------------------------------------
-# Warm-up: one helper for the command line, the study runner and the benchmarks.
-
-_WARM: set[str] = set()
-
-
-def warm_up(name: str, options: dict[str, Any] | None = None, measurement: Any = None) -> None:
-    """Load (or compile) the kernels of method ``name`` with ``options`` on a tiny problem, so
-    that numba's compilation (or cache loading) is not counted in the seconds of the next real
-    run. Done once per process for each (method, options, measurement model class); methods
-    without a compiled kernel (``kalman``) and unregistered names (the ``particles`` peer) are
-    skipped.
-
-    ``measurement``: the measurement model the timed runs will use (default: the uniform one).
-    The kernels are compiled once per record type, so a model of another class (a clutter map)
-    needs a warm-up of its own: the tiny problem is then tracked with the model class's
-    ``warm_up_model(uniform)``, a model of that class standing for the tiny uniform one.
-    """
-    options = dict(options or {})
-    if name == "kalman" or name not in _METHODS:
-        return
-    from smcmc.models import PoissonClutterLikelihood
-
-    cls = None if measurement is None else type(measurement)
-    if cls is PoissonClutterLikelihood:
-        cls = None
-    key = name + json.dumps(options, sort_keys=True, default=repr)
-    if cls is not None:
-        key += f"|{cls.__module__}.{cls.__qualname__}"
-    if key in _WARM:
-        return
-    import dataclasses
-
-    from smcmc.models import TrackingModel
-    from smcmc.scenario import ScenarioConfig, simulate
-    from smcmc.tracking import track
-
-    tiny = simulate(ScenarioConfig(n_steps=2, lambda_target=20.0, lambda_clutter=80.0), seed=0)
-    if cls is not None:
-        stand_in = cls.warm_up_model(tiny.model.measurement)
-        tiny = dataclasses.replace(tiny, model=TrackingModel(tiny.model.motion, stand_in))
-    track(tiny, method=name, seed=0, n_iter=10, n_burn=2, **options)
-    _WARM.add(key)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -24,7 +24,7 @@ from smcmc.kernels.screened import (
     ScreenConfig,
     screened_scan,
 )
-from smcmc.metrics import subsample_fraction
+from smcmc.metrics.accuracy import subsample_fraction
 from smcmc.options import Option
 
 # The surrogate's options, as ``method="delayed"`` takes them; ``variant="fast"`` of

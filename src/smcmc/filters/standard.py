@@ -15,7 +15,7 @@ from smcmc.filters.common import (
 from smcmc.filters.multitarget import INDEX, MOVES, MultiStepper, is_multi
 from smcmc.filters.registry import register
 from smcmc.kernels.smcmc import standard_scan
-from smcmc.multitarget import indexable
+from smcmc.models.superposition import indexable
 
 
 class StandardStepper(ChainStepper):

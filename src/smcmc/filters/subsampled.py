@@ -27,7 +27,7 @@ from smcmc.filters.screened import GUARD, KAPPA, NEWTON, ORDER, RHO, SETTLE, scr
 from smcmc.kernels.screened import ScreenConfig
 from smcmc.kernels.smcmc import PaperConfig, subsampled_scan
 from smcmc.kernels.subsample import BOUND_MODES
-from smcmc.metrics import subsample_fraction
+from smcmc.metrics.accuracy import subsample_fraction
 from smcmc.options import Option
 
 VARIANTS = ("fast", "paper")

@@ -50,8 +50,8 @@ from stonesoup.types.groundtruth import GroundTruthPath, GroundTruthState
 from stonesoup.types.state import GaussianState
 
 from smcmc import _validation as v
-from smcmc.models import STATE_DIM, ConstantVelocity, PoissonClutterLikelihood, TrackingModel
-from smcmc.multitarget import MultiTargetLikelihood
+from smcmc.models.base import STATE_DIM, ConstantVelocity, PoissonClutterLikelihood, TrackingModel
+from smcmc.models.superposition import MultiTargetLikelihood
 
 #: smcmc's state index of each Stone Soup state index: Stone Soup's ``[x, vx, y, vy]`` is
 #: smcmc's ``[x, y, vx, vy]`` taken at ``(0, 2, 1, 3)`` (the permutation is its own inverse).
@@ -369,7 +369,7 @@ def tracking_model(
         The position measurement (:func:`position_rows`); its noise covariance is ``Sigma``.
     lambda_target : float or sequence of float
         Target points per scan ``lambda_X``; a sequence of ``K > 1`` rates gives the
-        ``K``-target superposition model (:class:`~smcmc.multitarget.MultiTargetLikelihood`).
+        ``K``-target superposition model (:class:`~smcmc.models.MultiTargetLikelihood`).
     lambda_clutter, clutter_area : float
         Clutter points per scan ``lambda_C`` over the area ``A_C``.
     dt : float

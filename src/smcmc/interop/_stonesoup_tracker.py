@@ -28,7 +28,6 @@ from stonesoup.types.state import GaussianState
 from stonesoup.types.track import Track
 from stonesoup.types.update import GaussianStateUpdate, ParticleStateUpdate
 
-import smcmc
 from smcmc.interop._stonesoup_convert import (
     DEFAULT_CLOCK,
     Clock,
@@ -39,8 +38,9 @@ from smcmc.interop._stonesoup_convert import (
     states_to_stonesoup,
     transition_model,
 )
-from smcmc.models import STATE_DIM, TrackingModel
-from smcmc.problem import n_targets_of
+from smcmc.models.base import STATE_DIM, TrackingModel
+from smcmc.tracking.problem import n_targets_of
+from smcmc.tracking.streaming import Tracker as StreamingTracker
 
 
 class ScanHypothesis(MultipleHypothesis):
@@ -117,10 +117,7 @@ class SMCMCTracker(Tracker):
             )
         if k == 1:
             mean, cov = mean.reshape(STATE_DIM), cov.reshape(STATE_DIM, STATE_DIM)
-        streaming = getattr(smcmc, "Tracker", None)
-        if streaming is None:
-            raise ImportError("SMCMCTracker needs smcmc.Tracker, the streaming tracker")
-        self._smcmc = streaming(
+        self._smcmc = StreamingTracker(
             self.model, mean, cov, method=self.method, seed=self.seed,
             n_iter=self.n_iter, n_burn=self.n_burn, **self.options,
         )

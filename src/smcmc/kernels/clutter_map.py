@@ -1,7 +1,7 @@
 """Poisson target + mapped clutter at kernel level: the clutter intensity varies in space.
 
 The model is the paper's (Section "Target and Sensor Modelling") with the uniform intensity
-``c = lambda_C / A_C`` replaced by a map ``c(z)`` (:class:`smcmc.clutter_map.ClutterMap`),
+``c = lambda_C / A_C`` replaced by a map ``c(z)`` (:class:`smcmc.models.ClutterMap`),
 evaluated once per point when the scan is loaded, ``c_i = c(z_i)``:
 
 * the term ``l_i(x) = log(lambda_X N(z_i; Hx, Sigma) + c_i)``;
@@ -48,7 +48,7 @@ MAPPED_WIDTH = PACKED_WIDTH + 2
 
 class MappedClutter(NamedTuple):
     """The mapped-clutter model's constants for one scan (built by
-    :meth:`smcmc.clutter_map.MappedClutterLikelihood.scan_record`).
+    :meth:`smcmc.models.MappedClutterLikelihood.scan_record`).
 
     Attributes
     ----------
@@ -100,7 +100,7 @@ def loglik_sum(rec: MappedClutter, zx: np.ndarray, zy: np.ndarray, px: float, py
     The uniform model's loop (:func:`smcmc.kernels.likelihood.loglik_sum`) with the cut of the
     far-point shortcut computed per point, ``log a - log c_i + FAR_EXPONENT``: the same
     expression, so the same bits when every ``c_i`` is the uniform ``c``. A point with
-    ``c_i = 0`` (which :class:`~smcmc.clutter_map.ClutterMap` refuses, but a hand-built record
+    ``c_i = 0`` (which :class:`~smcmc.models.ClutterMap` refuses, but a hand-built record
     may hold) takes the closed form ``log a - q/2``, as the uniform model does without clutter.
     No fastmath, for the reason given there.
     """

@@ -24,7 +24,7 @@ from numba import njit
 
 class Motion(NamedTuple):
     """The transition of one interval, ``x_k = A x_{k-1} + v``, ``v ~ N(0, Q)``, as the kernels
-    use it (built by :meth:`smcmc.problem.Problem.motion_matrices`).
+    use it (built by :meth:`smcmc.tracking.problem.Problem.motion_matrices`).
 
     Attributes
     ----------

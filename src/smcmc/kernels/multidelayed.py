@@ -6,8 +6,8 @@ every move, and only the moves it lets through pay for the exact ratio on the in
 ``L~(p) = L(p^) + sum_t g_t . d_t + 1/2 sum_{t,s} d_t^T H_ts d_s``, ``d_t = p_t - p^_t``, with
 the superposition's gradient ``g_t = sum_i w_it Sigma_t^{-1}(z_i - p^_t)`` and Hessian blocks
 ``H_tt = sum_i w_it (1 - w_it) g_it g_it^T - w_it Sigma_t^{-1}`` and, for ``t != s``,
-``H_ts = -sum_i w_it w_is g_it g_is^T`` (:mod:`smcmc.superposition`), non-zero only where two
-targets share points. A move of target ``t`` changes ``L~`` by
+``H_ts = -sum_i w_it w_is g_it g_is^T`` (:mod:`smcmc.models.superposition_terms`), non-zero
+only where two targets share points. A move of target ``t`` changes ``L~`` by
 ``g_t . (d'_t - d_t) + 1/2 (d'_t^T H_tt d'_t - d_t^T H_tt d_t) + (d'_t - d_t)^T sum_{s != t}
 H_ts d_s``: ``O(K)``, the cross terms carrying the blocks that are not at the expansion point.
 
@@ -352,6 +352,20 @@ def screen_start(prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motio
     return grid, cache, pos, g, hess, nb_lo, nb, guarded, evaluations
 
 
+@njit(inline="always")
+def mid_burn_guard(guarded: np.ndarray, passed: np.ndarray, accepted: np.ndarray,
+                    guard: float) -> int:
+    """The guard's second criterion at mid burn-in: a target whose second stages accepted less
+    than a fraction ``guard`` of its passes is guarded from then on. Returns how many targets
+    it guarded."""
+    n = 0
+    for t in range(guarded.shape[0]):
+        if guarded[t] == 0 and passed[t] > 0 and accepted[t] < guard * passed[t]:
+            guarded[t] = 2
+            n += 1
+    return n
+
+
 @njit(cache=True)
 def multi_delayed_scan(
     prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motion, chain: Chain,
@@ -385,9 +399,7 @@ def multi_delayed_scan(
     )
     passed_t = np.zeros(k, dtype=np.int64)
     accepted_t = np.zeros(k, dtype=np.int64)
-    n_guarded = 0
-    for t in range(k):
-        n_guarded += guarded[t] > 0
+    n_guarded = np.count_nonzero(guarded)
     half = n_burn // 2
     d = np.zeros(2 * k)
     dn = np.zeros(2 * k)
@@ -397,10 +409,7 @@ def multi_delayed_scan(
     screen_accepted = 0
     for it in range(n_iter):
         if it == half and guard > 0.0 and half > 0:
-            for t in range(k):
-                if guarded[t] == 0 and passed_t[t] > 0 and accepted_t[t] < guard * passed_t[t]:
-                    guarded[t] = 2
-                    n_guarded += 1
+            n_guarded += mid_burn_guard(guarded, passed_t, accepted_t, guard)
         for mv in range(n_moves):
             kind, t = moves[mv, 0], moves[mv, 1]
             threshold = propose_move(kind, t, prev, motion, chol_prop, walk, rng)

@@ -75,6 +75,7 @@ from smcmc.kernels.multidelayed import (
     _deviations,
     _surrogate_change,
     accept_deviations,
+    mid_burn_guard,
     proposal_deviations,
     screen_start,
 )
@@ -938,20 +939,6 @@ def _accept_exact(fr: Frame, kind: int, t: int, n: int, walk, sync: Sync) -> Non
             sync.synced[q] = sync.tgen[q]
 
 
-@njit(inline="always")
-def _mid_burn_guard(guarded: np.ndarray, passed: np.ndarray, accepted: np.ndarray,
-                    guard: float) -> int:
-    """The guard's second criterion at mid burn-in: a target whose second stages accepted less
-    than a fraction ``guard`` of its passes is guarded from then on. Returns how many targets
-    it guarded."""
-    n = 0
-    for t in range(guarded.shape[0]):
-        if guarded[t] == 0 and passed[t] > 0 and accepted[t] < guard * passed[t]:
-            guarded[t] = 2
-            n += 1
-    return n
-
-
 @njit(cache=True)
 def multi_subsampled_scan(
     prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motion, chain: Chain,
@@ -1003,7 +990,7 @@ def multi_subsampled_scan(
     gen = 0
     for it in range(n_iter):
         if it == half and cfg.guard > 0.0 and half > 0:
-            n_guarded += _mid_burn_guard(guarded, passed_t, accepted_t, cfg.guard)
+            n_guarded += mid_burn_guard(guarded, passed_t, accepted_t, cfg.guard)
         for mv in range(n_moves):
             kind, t = moves[mv, 0], moves[mv, 1]
             threshold = propose_move(kind, t, prev, motion, chol_prop, walk, rng)

@@ -3,7 +3,7 @@
 A scan's points are the superposition of ``K + 1`` Poisson processes (Gilholm et al. 2005):
 ``l_i = log S_i``, ``S_i = c_i + sum_t u_it``, ``u_it = a_t exp(-q_it / 2)``, ``a_t = lambda_t /
 (2 pi sqrt|Sigma_t|)``, ``q_it`` the Mahalanobis distance of ``z_i`` from ``H x_t`` under
-``Sigma_t`` (:mod:`smcmc.superposition` is the numpy reference, with the derivatives).
+``Sigma_t`` (:mod:`smcmc.models.superposition_terms` is the numpy reference, with the derivatives).
 
 A move of target ``t`` changes ``S_i`` by that target's share only, so the samplers cache ``S_i``,
 ``log S_i`` and every share ``u_it`` (:mod:`smcmc.kernels.multitarget`).
@@ -31,7 +31,7 @@ NEGLECTED = 2.0**-52
 
 class Targets(NamedTuple):
     """The constants of ``K`` targets and one scan's clutter (built by
-    :meth:`smcmc.multitarget.MultiTargetLikelihood.scan_record`).
+    :meth:`smcmc.models.MultiTargetLikelihood.scan_record`).
 
     Attributes
     ----------

@@ -2,7 +2,7 @@
 particle cloud (one colour per target for ``K`` targets).
 
 Built on matplotlib's :class:`~matplotlib.animation.FuncAnimation` and its Pillow writer
-(Pillow comes with matplotlib). Like :mod:`smcmc.plotting` it draws on a
+(Pillow comes with matplotlib). Like :mod:`smcmc.figures.plotting` it draws on a
 :class:`~matplotlib.figure.Figure` with the Agg canvas and never touches ``matplotlib.pyplot``.
 
 What is drawn is capped, so that a long recording of many points gives a small file quickly:
@@ -26,11 +26,11 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from smcmc import _validation as v
-from smcmc.io import atomic_write, check_output_path
-from smcmc.plotting import _ellipse, _zoom
+from smcmc.atomic import atomic_write, check_output_path
+from smcmc.figures.plotting import _ellipse, _zoom
 
 if TYPE_CHECKING:
-    from smcmc.result import TrackResult
+    from smcmc.tracking.result import TrackResult
 
 #: The one format written.
 SUFFIX = ".gif"

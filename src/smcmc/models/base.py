@@ -2,6 +2,9 @@
 
 Each class is an immutable, validated parameter object (in the spirit of Stone Soup's
 transition and measurement models); the numerical work is done by :mod:`smcmc.kernels`.
+The other measurement models (:mod:`smcmc.models.clutter_map`,
+:mod:`smcmc.models.superposition`) build on the uniform-clutter one and register with
+:func:`register_measurement_model`, which is what :class:`TrackingModel` accepts.
 """
 
 from __future__ import annotations
@@ -414,7 +417,7 @@ class TrackingModel:
     motion : ConstantVelocity
     measurement : MeasurementModel
         A registered measurement model: :class:`PoissonClutterLikelihood` (uniform clutter)
-        or :class:`smcmc.clutter_map.MappedClutterLikelihood` (a clutter map).
+        or :class:`smcmc.models.MappedClutterLikelihood` (a clutter map).
     """
 
     motion: ConstantVelocity = field(default_factory=ConstantVelocity)

@@ -5,7 +5,7 @@ trust what they get. Each scan draws its randomness from its own child seed stre
 (:mod:`smcmc.seeds`), so a result depends only on the seed, never on what ran before it. The
 methods live in :mod:`smcmc.filters`, one module each, as per-scan steps
 (:class:`smcmc.filters.common.Stepper`): :func:`track` runs them over every scan, and
-:class:`smcmc.streaming.Tracker` one scan at a time, with the same numbers.
+:class:`smcmc.tracking.streaming.Tracker` one scan at a time, with the same numbers.
 """
 
 from __future__ import annotations
@@ -18,15 +18,15 @@ import numpy as np
 
 from smcmc import _validation as v
 from smcmc import limits, seeds
+from smcmc.data.scenario import Scenario
 from smcmc.filters import registry
-from smcmc.metrics import assigned_position_rmse, position_rmse
-from smcmc.models import TrackingModel
-from smcmc.multitarget import MultiTargetLikelihood
-from smcmc.problem import Problem, make_problem, n_targets_of
-from smcmc.result import TrackResult
-from smcmc.scenario import Scenario
+from smcmc.metrics.accuracy import assigned_position_rmse, position_rmse
+from smcmc.models.base import TrackingModel
+from smcmc.models.superposition import MultiTargetLikelihood
+from smcmc.tracking.problem import Problem, make_problem, n_targets_of
+from smcmc.tracking.result import TrackResult
 
-#: The methods that track ``K > 1`` targets (a :class:`~smcmc.multitarget.MultiTargetLikelihood`
+#: The methods that track ``K > 1`` targets (a :class:`~smcmc.models.MultiTargetLikelihood`
 #: of several targets); :func:`track` refuses the others before running. A method that learns
 #: to track several targets adds its name here.
 MULTI_TARGET_METHODS = frozenset({"standard", "subsampled", "delayed"})
@@ -80,10 +80,10 @@ def track(
         an error.
 
     Several targets: pass a model whose measurement is a
-    :class:`~smcmc.multitarget.MultiTargetLikelihood` of ``K`` targets, ``prior_mean`` of shape
+    :class:`~smcmc.models.MultiTargetLikelihood` of ``K`` targets, ``prior_mean`` of shape
     ``(K, 4)``, ``prior_cov`` ``(4, 4)`` or ``(K, 4, 4)`` and ``truth`` ``(T, K, 4)``; only the
     methods of :data:`MULTI_TARGET_METHODS` take ``K > 1``. The result's arrays gain a target
-    axis (:class:`~smcmc.result.TrackResult`).
+    axis (:class:`~smcmc.tracking.result.TrackResult`).
 
     Returns
     -------
@@ -133,7 +133,7 @@ def track(
 
 def check_method_targets(method: str, model: TrackingModel) -> None:
     """Only the methods of :data:`MULTI_TARGET_METHODS` take ``K > 1`` targets, or a
-    :class:`~smcmc.multitarget.MultiTargetLikelihood` at all; ``ValueError`` otherwise."""
+    :class:`~smcmc.models.MultiTargetLikelihood` at all; ``ValueError`` otherwise."""
     if method in MULTI_TARGET_METHODS:
         return
     allowed = ", ".join(sorted(MULTI_TARGET_METHODS))
@@ -163,7 +163,7 @@ def check_iterations(n_iter: Any, n_burn: Any) -> tuple[int, int]:
 
 def _check_truth_targets(scenario, model, truth) -> None:
     """``truth`` must hold as many targets as the model tracks; the rest of its checks are
-    :func:`smcmc.problem.make_problem`'s."""
+    :func:`smcmc.tracking.problem.make_problem`'s."""
     if model is None and isinstance(scenario, Scenario):
         model = scenario.model
     if truth is None and isinstance(scenario, Scenario):

@@ -1,4 +1,5 @@
-"""Accuracy and cost metrics of the paper's Section "Results", and calibration metrics."""
+"""Accuracy and cost metrics of the paper's Section "Results", and calibration metrics: one
+run's (or many runs') estimates against the truth, target by target."""
 
 from __future__ import annotations
 
@@ -42,7 +43,7 @@ def assigned_position_rmse(estimates: np.ndarray, truth: np.ndarray) -> np.ndarr
     p_{k,t}\|^2` (``scipy.optimize.linear_sum_assignment``) pairs estimates with targets, and
     :math:`\mathrm{RMSE}_k = \sqrt{\frac{1}{2K} \sum_t \|\hat p_{k,\pi_k(t)} - p_{k,t}\|^2}`:
     the square root of the mean over targets and over x and y of the squared error. A label
-    swap costs nothing here (:func:`smcmc.multitarget_metrics.label_swaps` counts them); for
+    swap costs nothing here (:func:`smcmc.metrics.label_swaps` counts them); for
     ``K = 1`` this is :func:`position_rmse` of one run.
 
     Parameters

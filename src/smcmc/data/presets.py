@@ -1,10 +1,10 @@
 r"""Scenario presets of several targets: configurations that fix what they are named for.
 
-:func:`preset` builds a :class:`~smcmc.scenario.ScenarioConfig` by name (:data:`PRESETS`).
+:func:`preset` builds a :class:`~smcmc.data.scenario.ScenarioConfig` by name (:data:`PRESETS`).
 Every preset takes the paper's other parameters (:math:`\lambda_X = 500` per target,
 :math:`\lambda_C = 2000` over :math:`[-100, 100]^2`, :math:`\Sigma = I`, 20 scans, the prior
 ``diag(1, 1, 0.1, 0.1)`` around each true initial state) unless a keyword overrides them: any
-:class:`~smcmc.scenario.ScenarioConfig` field except ``n_targets`` (``parallel`` and ``swarm``
+:class:`~smcmc.data.scenario.ScenarioConfig` field except ``n_targets`` (``parallel`` and ``swarm``
 take it as their ``K``), ``initial_state`` and ``initial_states``, which the preset places.
 
 Every target moves at the paper's speed, :math:`\|(1, 1)\| = \sqrt 2` per unit time, unless
@@ -30,8 +30,8 @@ import numpy as np
 
 from smcmc import _validation as v
 from smcmc import seeds
-from smcmc.models import STATE_DIM
-from smcmc.scenario import TRUTH_MARGIN_SDS, ScenarioConfig
+from smcmc.data.scenario import TRUTH_MARGIN_SDS, ScenarioConfig
+from smcmc.models.base import STATE_DIM
 
 #: The presets and what each one is.
 PRESETS: Mapping[str, str] = MappingProxyType(
@@ -55,10 +55,10 @@ _FIELDS = frozenset(f.name for f in dataclasses.fields(ScenarioConfig))
 
 
 def preset(name: str, **params: Any) -> ScenarioConfig:
-    """The :class:`~smcmc.scenario.ScenarioConfig` of preset ``name`` (:data:`PRESETS`).
+    """The :class:`~smcmc.data.scenario.ScenarioConfig` of preset ``name`` (:data:`PRESETS`).
 
     ``params`` are the preset's own keywords (:func:`crossing`, :func:`parallel`,
-    :func:`swarm`) and any :class:`~smcmc.scenario.ScenarioConfig` field to override.
+    :func:`swarm`) and any :class:`~smcmc.data.scenario.ScenarioConfig` field to override.
     ``ValueError`` names an unknown preset or keyword, and any bad value.
     """
     makers = {"crossing": crossing, "parallel": parallel, "swarm": swarm}
@@ -90,7 +90,7 @@ def crossing(
         ``False`` (default): the truth is the nominal lines, which meet at scan :math:`k_c`;
         their distance at scan ``k`` is :math:`2 |k - k_c| T_s s \sin(\text{angle}/2)`.
     **overrides
-        :class:`~smcmc.scenario.ScenarioConfig` fields; ``n_targets`` must be 2 if given.
+        :class:`~smcmc.data.scenario.ScenarioConfig` fields; ``n_targets`` must be 2 if given.
     """
     if "n_targets" in overrides:
         k = v.positive_int("n_targets", overrides.pop("n_targets"))
@@ -142,7 +142,7 @@ def parallel(
     truth_noise : bool
         ``False`` (default): the truth is the nominal lines.
     **overrides
-        :class:`~smcmc.scenario.ScenarioConfig` fields.
+        :class:`~smcmc.data.scenario.ScenarioConfig` fields.
     """
     k = _several("parallel", n_targets)
     sep = v.positive_float("separation", separation)
@@ -175,7 +175,7 @@ def swarm(
 
     Each target's direction is uniform on the circle, and the midpoint of its nominal track
     (scans 1 to T) uniform over the positions that keep the whole nominal track inside the
-    clutter region shrunk by the truth's margin (:data:`~smcmc.scenario.TRUTH_MARGIN_SDS`
+    clutter region shrunk by the truth's margin (:data:`~smcmc.data.scenario.TRUTH_MARGIN_SDS`
     measurement sds) plus, with ``truth_noise``, two sds of the process noise's drift by scan
     T, so that simulated trajectories seldom need redrawing.
 
@@ -190,7 +190,7 @@ def swarm(
     truth_noise : bool
         ``True`` (default): the truth is simulated from the motion model.
     **overrides
-        :class:`~smcmc.scenario.ScenarioConfig` fields.
+        :class:`~smcmc.data.scenario.ScenarioConfig` fields.
     """
     k = _several("swarm", n_targets)
     s = v.positive_float("speed", speed)

@@ -1,7 +1,7 @@
 """Figures of a tracking run: scan points, true and estimated trajectories, last particle cloud;
 for several targets, one colour per target and the GOSPA per scan.
 
-Pure functions: arrays (or a :class:`~smcmc.result.TrackResult`) and a path in, a file out.
+Pure functions: arrays (or a :class:`~smcmc.tracking.result.TrackResult`) and a path in, a file out.
 They draw on a :class:`matplotlib.figure.Figure` with the Agg canvas and never touch
 ``matplotlib.pyplot``, so they change no global state and need no display.
 """
@@ -21,10 +21,10 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
 from matplotlib.ticker import MaxNLocator
 
-from smcmc.io import atomic_write, check_output_path
+from smcmc.atomic import atomic_write, check_output_path
 
 if TYPE_CHECKING:
-    from smcmc.result import TrackResult
+    from smcmc.tracking.result import TrackResult
 
 #: Half-width of the covariance ellipse drawn when there are no particles, in standard deviations.
 ELLIPSE_SIGMAS = 2.0
@@ -32,7 +32,7 @@ ELLIPSE_SIGMAS = 2.0
 
 def check_figure_path(path: str | Path, flag: str = "--plot", writable: bool = False) -> Path:
     """Return ``path`` as a :class:`~pathlib.Path` if matplotlib can write its format (and,
-    with ``writable``, if a file can be created there: :func:`smcmc.io.check_output_path`).
+    with ``writable``, if a file can be created there: :func:`smcmc.atomic.check_output_path`).
 
     Raises
     ------
@@ -162,7 +162,7 @@ def plot_track(
 
 
 def plot_result(path: str | Path, result: TrackResult, scans: Sequence[np.ndarray]) -> Path:
-    """:func:`plot_track` of a :class:`~smcmc.result.TrackResult` and the scans it tracked;
+    """:func:`plot_track` of a :class:`~smcmc.tracking.result.TrackResult` and the scans it tracked;
     :func:`plot_multi_track` for a result of ``K`` targets (the ``(T, K, 4)`` layout)."""
     particles = None if result.particles is None else result.particles[-1]
     if np.ndim(result.estimates) == 3:
@@ -218,7 +218,7 @@ def plot_multi_track(
     particles : ndarray, shape (N_p, K, 4), optional
         The last scan's samples, each target's in its colour.
     gospa : dict of ndarray (T,), optional
-        :meth:`~smcmc.result.TrackResult.gospa`: the distance per scan (a line, left axis) and
+        :meth:`smcmc.TrackResult.gospa`: the distance per scan (a line, left axis) and
         its parts ``localisation``, ``missed`` and ``false`` (stacked, right axis; they sum
         to ``distance**p``). Without it the lower panel says there is no truth.
     cutoff : float, optional
@@ -348,7 +348,7 @@ def plot_bench(path: str | Path, summary, slopes=None, title: str = "", dpi: int
     Parameters
     ----------
     path : figure file (format from the suffix).
-    summary : :func:`smcmc.benchmark.summarise` table.
+    summary : :func:`smcmc.bench.suite.summarise` table.
     slopes : optional configuration -> fitted log-log slope, shown in the legend.
     title : figure title (the machine, typically).
     """

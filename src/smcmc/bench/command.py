@@ -1,8 +1,8 @@
 """``smcmc bench``: run the benchmark suite, print its table, write CSV and the log-log figure.
 
-``--suite main`` (default) is the suite of :data:`smcmc.benchmark.CONFIGS` over the totals of
+``--suite main`` (default) is the suite of :data:`smcmc.bench.suite.CONFIGS` over the totals of
 points per scan; ``--suite STUDY`` (a built-in study such as ``regimes``, or a study file) runs
-that study's cells side by side in this process (:func:`smcmc.benchmark.run_study_suite`),
+that study's cells side by side in this process (:func:`smcmc.bench.suite.run_study_suite`),
 with the study's own definition of the cells and methods.
 """
 
@@ -11,8 +11,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from smcmc import benchmark as b
-from smcmc.io import atomic_write, check_output_folder
+from smcmc.atomic import atomic_write, check_output_folder
+from smcmc.bench import suite as b
 
 #: The quick preset: a smoke run of the suite's main rows in well under a minute.
 QUICK = {"totals": (500.0, 2500.0), "seeds": 2, "n_steps": 5,
@@ -102,7 +102,7 @@ def run_bench(args: argparse.Namespace) -> int:
     if b.REFERENCE not in names:
         names = (b.REFERENCE, *names)
     configs = [c for c in b.CONFIGS if c.name in names]
-    from smcmc.plotting import check_figure_path, plot_bench
+    from smcmc.figures.plotting import check_figure_path, plot_bench
 
     out = args.out or "bench-results"
     # Every output is checked before the suite runs: a folder that takes files, a figure name.

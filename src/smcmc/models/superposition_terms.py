@@ -26,7 +26,7 @@ targets act as clutter. :math:`c_i^{(t)}` lies in :math:`[c_{min}, c_{max} + \su
 a_s]` whatever the other targets' positions, so the bounds ``Y`` (Hessian) and ``T`` (third
 derivative) of target ``t``'s one-target moves are those of the one-target model over that range
 of intensities (:func:`one_target_bounds`), exactly as a clutter map's are over its range
-(:class:`smcmc.clutter_map.MappedClutterLikelihood`). ``c_min > 0`` is needed: as the
+(:class:`smcmc.models.MappedClutterLikelihood`). ``c_min > 0`` is needed: as the
 intensity goes to 0 the one-target ``Y`` grows like ``log(a / c)``.
 """
 
@@ -38,7 +38,7 @@ import numpy as np
 from scipy.special import logsumexp
 
 from smcmc import _validation as v
-from smcmc.clutter_map import uniform_models_over
+from smcmc.models.clutter_map import uniform_models_over
 
 
 class SuperpositionTerms(NamedTuple):

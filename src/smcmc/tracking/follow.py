@@ -45,8 +45,16 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from smcmc.atomic import check_output_path
+from smcmc.data.io import read_prior
+from smcmc.tracking import inputs
+from smcmc.tracking.checkpoint import _model_records, _seed_record
+from smcmc.tracking.result import to_jsonable
+from smcmc.tracking.streaming import Tracker
+from smcmc.tracking.warm import warm_up
+
 #: The most scans a jump in the scan index may skip (scans without points), as the empty
-#: scans a ``--scans`` table may imply beyond its scans with points (:mod:`smcmc.io`).
+#: scans a ``--scans`` table may imply beyond its scans with points (:mod:`smcmc.data.io`).
 MAX_GAP = 10
 #: The longest sleep between two looks at a followed file that has not grown.
 POLL_SECONDS = 0.05
@@ -244,8 +252,6 @@ def _digest_update(h: Any, scan: Scan) -> None:
 
 def scan_line(up: Any, index: int) -> str:
     """The JSON line of one finished scan."""
-    from smcmc.result import to_jsonable
-
     out: dict[str, Any] = {
         "scan": index,
         "time": up.time,
@@ -303,12 +309,9 @@ def check_follow_arguments(args: argparse.Namespace) -> None:
 def _setup(args: argparse.Namespace) -> tuple[Any, Any, Any, int]:
     """Model, prior mean and covariance, ``K``: as ``track`` builds them for a ``--scans``
     table (``--prior`` rows set ``K``)."""
-    from smcmc import cli
-    from smcmc.io import read_prior
-
-    given = cli._scenario_given(args)
+    given = inputs.scenario_given(args)
     if args.prior is not None:
-        cli._reject_given(
+        inputs.reject_given(
             args, ["prior_mean", "prior_cov", "initial_state"],
             "cannot be combined with --prior, whose table gives every target's prior mean and "
             "covariance",
@@ -319,17 +322,14 @@ def _setup(args: argparse.Namespace) -> tuple[Any, Any, Any, int]:
         f"the --prior table gives K = {k} target(s)" if prior is not None
         else "without --prior one target is tracked (a --prior table gives one row per target)"
     )
-    given = cli._per_target_values(given, k, why)
-    config = cli._track_config(given, prior)
+    given = inputs.per_target_values(given, k, why)
+    config = inputs.track_config(given, prior)
     mean = config.prior_mean if args.prior_mean is None else args.prior_mean
     return config.model, mean, config.prior_cov, k
 
 
 def _same_run(tracker: Any, fresh: Any) -> str | None:
     """The first setting in which a loaded tracker differs from the command's, or ``None``."""
-    from smcmc.checkpoint import _model_records, _seed_record
-    from smcmc.result import to_jsonable
-
     pairs = (
         ("method", tracker.method, fresh.method),
         ("options", to_jsonable(tracker.options), to_jsonable(fresh.options)),
@@ -348,17 +348,12 @@ def _same_run(tracker: Any, fresh: Any) -> str | None:
 
 def run_follow(args: argparse.Namespace) -> int:
     """Run ``smcmc track --follow`` (module docstring)."""
-    from smcmc import cli
-    from smcmc.filters import warm_up
-    from smcmc.io import check_output_path
-    from smcmc.streaming import Tracker
-
     check_follow_arguments(args)
-    cli._reject_unused_options(args, [args.method])
+    inputs.reject_unused_options(args, [args.method])
     model, mean, cov, k = _setup(args)
-    cli._check_methods_track_targets(args, k)
-    opts = cli._method_options(args.method, args)
-    iters = cli._iteration_options(args)
+    inputs.check_methods_track_targets(args, k)
+    opts = inputs.given_method_options(args.method, args)
+    iters = inputs.iteration_options(args)
     tracker = Tracker(model, mean, cov, method=args.method, seed=args.seed, **iters, **opts)
     ckpt = None if args.checkpoint is None else Path(args.checkpoint)
     every = args.checkpoint_every or 1

@@ -12,10 +12,7 @@ and the scan count (``n_scans``) as arrays of their own and have no such limit.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
-import uuid
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,9 +21,10 @@ import numpy as np
 
 from smcmc import _validation as v
 from smcmc import limits
-from smcmc.models import STATE_DIM, ConstantVelocity, PoissonClutterLikelihood, TrackingModel
-from smcmc.multitarget import MultiTargetLikelihood
-from smcmc.scenario import Scenario, ScenarioConfig
+from smcmc.atomic import atomic_write
+from smcmc.data.scenario import Scenario, ScenarioConfig
+from smcmc.models.base import STATE_DIM, ConstantVelocity, PoissonClutterLikelihood, TrackingModel
+from smcmc.models.superposition import MultiTargetLikelihood
 
 FORMATS = (".csv", ".parquet", ".npz")
 REQUIRED_COLUMNS = ("scan", "x", "y")
@@ -475,7 +473,7 @@ def save_scenario(path: str | Path, scenario: Scenario) -> None:
 
     Only scenarios of uniform clutter: the one-target model
     (:class:`~smcmc.models.PoissonClutterLikelihood`) or ``K`` targets
-    (:class:`~smcmc.multitarget.MultiTargetLikelihood` without a clutter map). One with a
+    (:class:`~smcmc.models.MultiTargetLikelihood` without a clutter map). One with a
     clutter map is refused with a ``ValueError``.
 
     The archive of one target is what it has always been. With ``K`` targets the model record
@@ -519,11 +517,11 @@ def save_scenario(path: str | Path, scenario: Scenario) -> None:
 
 def model_to_record(model: TrackingModel) -> dict[str, Any]:
     """The model record of a scenario archive (:data:`MODEL_FIELDS`, or
-    :data:`MULTI_MODEL_FIELDS` for a :class:`~smcmc.multitarget.MultiTargetLikelihood`), JSON
+    :data:`MULTI_MODEL_FIELDS` for a :class:`~smcmc.models.MultiTargetLikelihood`), JSON
     ready (floats written by ``repr`` read back exactly); :func:`model_from_record` is its
     inverse. A clutter map is not part of it: a model with one gives the record of its map's
     uniform equivalent (``lambda_clutter``, ``clutter_area``), and the map must be stored
-    apart (:meth:`~smcmc.clutter_map.ClutterMap.to_dict`)."""
+    apart (:meth:`~smcmc.models.ClutterMap.to_dict`)."""
     meas = model.measurement
     if isinstance(meas, MultiTargetLikelihood):
         return {
@@ -569,7 +567,7 @@ def _check_target_shapes(scenario: Scenario, k: int, where: str) -> None:
 
 #: The fields of an archive's model record, in the order :func:`save_scenario` writes them.
 MODEL_FIELDS = ("dt", "sigma_x", "lambda_target", "lambda_clutter", "clutter_area", "meas_cov")
-#: The model record of ``K`` targets (:class:`~smcmc.multitarget.MultiTargetLikelihood`).
+#: The model record of ``K`` targets (:class:`~smcmc.models.MultiTargetLikelihood`).
 MULTI_MODEL_FIELDS = (
     "dt", "sigma_x", "lambda_targets", "lambda_clutter", "clutter_area", "meas_covs",
 )
@@ -745,78 +743,3 @@ def _array_field(
         return v.finite_array(key, arr, shape)
     except ValueError as exc:
         raise ValueError(f"{where}: {exc}{note}") from None
-
-
-def atomic_write(path: str | Path, write: Callable[[Path], object]) -> None:
-    """Write to a temporary file in the same folder, then rename: no reader sees half a file.
-
-    An ``OSError`` (a folder that cannot be created or written, a full disk) names ``path``,
-    not the temporary file.
-    """
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise _naming_target(exc, path) from None
-    # A name unique to this writer, so that concurrent writers of one folder never collide;
-    # the suffix is kept because some writers (np.savez) choose the format by it.
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp{path.suffix}")
-    try:
-        write(tmp)
-        tmp.replace(path)
-    except OSError as exc:
-        raise _naming_target(exc, path) from None
-    finally:
-        try:
-            if tmp.exists():
-                tmp.unlink()
-        except OSError:
-            pass
-
-
-def _naming_target(exc: OSError, path: Path) -> OSError:
-    """The same error (type and errno), its message naming ``path``."""
-    reason = exc.strerror or str(exc) or type(exc).__name__
-    if exc.errno is None:
-        return OSError(f"cannot write {path}: {reason}")
-    return OSError(exc.errno, f"cannot write {path}: {reason}")
-
-
-def check_output_path(path: str | Path, flag: str) -> Path:
-    """Make sure a file can be written at ``path`` before any work is done for it.
-
-    The nearest existing folder on the way to ``path`` must be a folder in which a file can be
-    created (tried with a probe file, removed at once), and ``path`` must not be a folder.
-    Raises ``ValueError`` starting with ``flag`` and naming ``path``.
-    """
-    path = Path(path)
-    if path.name in ("", ".", "..") or path.is_dir():
-        raise ValueError(f"{flag}: {str(path)!r} is a folder, not a file name")
-    _check_folder(path.parent, flag, path)
-    return path
-
-
-def check_output_folder(path: str | Path, flag: str) -> Path:
-    """Make sure files can be written in the folder ``path`` (which may not exist yet)."""
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise ValueError(f"{flag}: {str(path)!r} exists and is not a folder")
-    _check_folder(path, flag, path)
-    return path
-
-
-def _check_folder(folder: Path, flag: str, target: Path) -> None:
-    probe = folder.absolute()
-    while not probe.exists() and probe.parent != probe:
-        probe = probe.parent
-    if not probe.is_dir():
-        raise ValueError(f"{flag}: cannot write {str(target)!r}: {str(probe)!r} is not a folder")
-    try:
-        fd, name = tempfile.mkstemp(dir=probe, prefix=".smcmc-probe-")
-        os.close(fd)
-        os.unlink(name)
-    except OSError as exc:
-        reason = exc.strerror or str(exc)
-        raise ValueError(
-            f"{flag}: cannot write {str(target)!r}: {reason} (folder {str(probe)!r})"
-        ) from None

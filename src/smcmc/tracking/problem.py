@@ -8,9 +8,9 @@ import numpy as np
 
 from smcmc import _validation as v
 from smcmc import seeds
+from smcmc.data.scenario import Scenario
 from smcmc.kernels.moves import Motion
-from smcmc.models import STATE_DIM, TrackingModel
-from smcmc.scenario import Scenario
+from smcmc.models.base import STATE_DIM, TrackingModel
 
 
 @dataclass(frozen=True)

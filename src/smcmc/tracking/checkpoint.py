@@ -1,5 +1,5 @@
-"""Checkpoints of a :class:`~smcmc.streaming.Tracker`: :meth:`Tracker.save` and
-:meth:`Tracker.load`.
+"""Checkpoints of a :class:`~smcmc.tracking.streaming.Tracker`: what :meth:`Tracker.save` and
+:meth:`Tracker.load` write and read.
 
 A checkpoint is an uncompressed NPZ archive, written atomically (a temporary file in the same
 folder, flushed to disk, then renamed over the target) and read with ``allow_pickle=False``:
@@ -7,8 +7,8 @@ folder, flushed to disk, then renamed over the target) and read with ``allow_pic
 - ``header``: a JSON record (a 0-d string array): the format's name (:data:`FORMAT`) and
   version (:data:`VERSION`), the smcmc version that wrote it, the method, its options as
   resolved, ``n_iter``, ``n_burn``, the root seed (entropy and spawn key), the model (the
-  scenario archives' model record, :func:`smcmc.io.model_to_record`, and a clutter map's
-  :meth:`~smcmc.clutter_map.ClutterMap.to_dict`), the scans done, the last time stamp, the
+  scenario archives' model record, :func:`smcmc.data.io.model_to_record`, and a clutter map's
+  :meth:`~smcmc.models.ClutterMap.to_dict`), the scans done, the last time stamp, the
   names of the state's arrays and the caller's ``meta``;
 - ``prior_mean``, ``prior_cov`` and ``state.<name>`` for each array of the method's state
   between scans (the particles, or a Gaussian's mean and covariance): float64 arrays;
@@ -21,6 +21,10 @@ what is wrong; so is one whose content does not make a tracker (checked as the c
 checks its arguments). The seed's streams depend only on its entropy and spawn key, and each
 scan's on its index, so the restored tracker goes on with the numbers the saved one would have
 given.
+
+The functions here take a tracker (:func:`save_tracker`) or the tracker class to build
+(:func:`load_tracker`) from their caller, so that this module stays below
+:mod:`smcmc.tracking.streaming`, which calls them.
 """
 
 from __future__ import annotations
@@ -35,10 +39,13 @@ from typing import Any
 import numpy as np
 
 from smcmc import limits
-from smcmc.clutter_map import ClutterMap, MappedClutterLikelihood
-from smcmc.models import PoissonClutterLikelihood, TrackingModel
-from smcmc.multitarget import MultiTargetLikelihood
-from smcmc.result import to_jsonable
+from smcmc._version import __version__
+from smcmc.atomic import atomic_write
+from smcmc.data.io import model_from_record, model_to_record
+from smcmc.models.base import PoissonClutterLikelihood, TrackingModel
+from smcmc.models.clutter_map import ClutterMap, MappedClutterLikelihood
+from smcmc.models.superposition import MultiTargetLikelihood
+from smcmc.tracking.result import to_jsonable
 
 #: The format's name, the first thing a reader checks.
 FORMAT = "smcmc-tracker-checkpoint"
@@ -71,8 +78,6 @@ def _digest(header: str, arrays: dict[str, np.ndarray]) -> str:
 def _model_records(model: TrackingModel) -> tuple[dict[str, Any], dict[str, Any] | None]:
     """The model as the scenario archives' record, plus its clutter map's if it has one;
     ``ValueError`` for a measurement model that has no record (one of your own)."""
-    from smcmc.io import model_from_record, model_to_record
-
     meas = model.measurement
     if type(meas) not in (PoissonClutterLikelihood, MappedClutterLikelihood,
                           MultiTargetLikelihood):
@@ -136,9 +141,6 @@ def _seed_of(record: Any) -> np.random.SeedSequence:
 
 def save_tracker(tracker, path: str | Path, meta: dict[str, Any] | None = None) -> None:
     """Write ``tracker``'s checkpoint to ``path`` (module docstring)."""
-    from smcmc import __version__
-    from smcmc.io import atomic_write
-
     path = Path(path)
     record, maprec = _model_records(tracker.model)
     state = tracker._state
@@ -212,11 +214,9 @@ def _read_members(path: Path, where: str) -> dict[str, np.ndarray]:
         ) from None
 
 
-def load_tracker(path: str | Path):
-    """The :class:`~smcmc.streaming.Tracker` of the checkpoint at ``path``."""
-    from smcmc.io import model_from_record
-    from smcmc.streaming import Tracker
-
+def load_tracker(path: str | Path, tracker_cls):
+    """The tracker the checkpoint at ``path`` holds, an instance of ``tracker_cls``
+    (:meth:`Tracker.load <smcmc.tracking.streaming.Tracker.load>` passes its class)."""
     path = Path(path)
     where = repr(str(path))
     fields = _read_members(path, where)
@@ -245,7 +245,7 @@ def load_tracker(path: str | Path):
         raise _refuse(where, "checksum mismatch: the file is corrupt or was altered")
     # From here the content is what a writer of this format wrote; still check what it says.
     try:
-        return _tracker_of(header, fields, where, Tracker, model_from_record)
+        return _tracker_of(header, fields, where, tracker_cls)
     except ValueError as exc:
         msg = str(exc)
         if msg.startswith(f"checkpoint {where}"):
@@ -253,7 +253,7 @@ def load_tracker(path: str | Path):
         raise _refuse(where, msg) from None
 
 
-def _tracker_of(header: dict, fields: dict, where: str, tracker_cls, model_from_record):
+def _tracker_of(header: dict, fields: dict, where: str, tracker_cls):
     missing = sorted(HEADER_KEYS - set(header))
     unknown = sorted(set(header) - HEADER_KEYS)
     if missing or unknown:

@@ -28,7 +28,7 @@ from scipy.optimize import linear_sum_assignment
 
 from smcmc import _validation as v
 from smcmc.kalman import kalman_scan
-from smcmc.models import STATE_DIM, ConstantVelocity
+from smcmc.models.base import STATE_DIM, ConstantVelocity
 
 #: 99 % quantile of the chi-square law with 2 degrees of freedom: the default gate.
 GATE_99 = 9.2103

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from smcmc import multitarget_metrics as mtm
+from smcmc.metrics import target_sets as mtm
 
 #: Default GOSPA cut-off ``c`` of :meth:`TrackResult.gospa`, in measurement standard deviations
 #: (the largest over the targets). The same line :func:`smcmc.metrics.lost_track` draws: an
@@ -25,7 +25,7 @@ class TrackResult:
 
     One target keeps the layout of the paper's filter: ``estimates`` ``(T, 4)``, ``covariances``
     ``(T, 4, 4)``, ``particles`` ``(T, N_p, 4)``, ``truth`` ``(T, 4)``. ``K`` targets (a
-    :class:`~smcmc.multitarget.MultiTargetLikelihood` with ``K > 1``) add a target axis after
+    :class:`~smcmc.models.MultiTargetLikelihood` with ``K > 1``) add a target axis after
     the scan (and sample) axis: ``(T, K, 4)``, ``(T, K, 4, 4)`` (one covariance per target:
     the cross-target covariances are not summarised), ``(T, N_p, K, 4)`` and ``(T, K, 4)``.
     Target ``t`` of the estimates is the chain's block ``t``, started from the prior's target
@@ -123,7 +123,7 @@ class TrackResult:
         -------
         dict of ndarray (T,) or None
             ``distance``, ``localisation``, ``missed`` and ``false`` per scan
-            (:func:`smcmc.multitarget_metrics.gospa_series`; ``distance**p`` is the sum of the
+            (:func:`smcmc.metrics.gospa_series`; ``distance**p`` is the sum of the
             other three); ``None`` without truth.
         """
         if self.truth is None:
@@ -140,7 +140,7 @@ class TrackResult:
     @property
     def label_swaps(self) -> int | None:
         """Scans at which the optimal assignment of estimates to true targets changed from the
-        previous scan's (:func:`smcmc.multitarget_metrics.label_swaps`); 0 for one target,
+        previous scan's (:func:`smcmc.metrics.label_swaps`); 0 for one target,
         ``None`` without truth."""
         if self.truth is None:
             return None
@@ -153,7 +153,7 @@ class TrackResult:
         means over scans of the distance and of each part of :meth:`gospa` at the default
         cut-off, and that ``c``), ``label_swaps`` and ``assigned_rmse`` (per target, the
         position RMSE over the scans after the optimal assignment,
-        :func:`smcmc.multitarget_metrics.assigned_rmse`); the last three are ``None``
+        :func:`smcmc.metrics.assigned_rmse`); the last three are ``None``
         without truth. The one-target summary has none of these keys.
         """
         out = {

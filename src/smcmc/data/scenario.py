@@ -12,13 +12,15 @@ import numpy as np
 
 from smcmc import _validation as v
 from smcmc import limits, seeds
-from smcmc.models import (
+from smcmc.models.base import (
     MEAS_DIM,
     STATE_DIM,
     ConstantVelocity,
     PoissonClutterLikelihood,
     TrackingModel,
 )
+from smcmc.models.clutter_map import ClutterMap, MappedClutterLikelihood
+from smcmc.models.superposition import MultiTargetLikelihood, per_target
 
 #: Attempts at drawing a trajectory that stays inside the clutter region before giving up.
 MAX_TRUTH_ATTEMPTS = 1000
@@ -78,10 +80,10 @@ class ScenarioConfig:
         cluster follows the target. ``None`` (default): drawn uniformly once per scenario from
         the scenario's cluster stream.
     clutter_map : ClutterMap, dict or None
-        A clutter map (:class:`smcmc.clutter_map.ClutterMap`, or its :meth:`~smcmc.clutter_map.
+        A clutter map (:class:`smcmc.models.ClutterMap`, or its :meth:`~smcmc.models.clutter_map.
         ClutterMap.to_dict` record): clutter is then drawn from the map (a Poisson count of mean
         :math:`\int c\, dA`, points by cell), the truth stays inside the map's extent, and
-        :attr:`model` uses :class:`~smcmc.clutter_map.MappedClutterLikelihood`. The map fixes
+        :attr:`model` uses :class:`~smcmc.models.MappedClutterLikelihood`. The map fixes
         ``lambda_clutter``, ``clutter_area`` and ``clutter_center`` (its count, the area and
         centre of its extent): they are set to those values, and giving them other values than
         their defaults is an error. Target (and cluster) points outside the map's extent are
@@ -90,7 +92,7 @@ class ScenarioConfig:
     n_targets : int
         Number of targets ``K`` (default 1). With ``K > 1`` the scans are the superposition of
         ``K`` Poisson target processes and the clutter (Gilholm et al. 2005), :attr:`model` uses
-        :class:`~smcmc.multitarget.MultiTargetLikelihood`, and the per-target fields are:
+        :class:`~smcmc.models.MultiTargetLikelihood`, and the per-target fields are:
         ``initial_states`` (required), ``lambda_target`` (a scalar or ``K`` rates, stored as
         ``(K,)``), ``meas_cov`` (``(2, 2)`` or ``(K, 2, 2)``, stored as ``(K, 2, 2)``) and
         ``prior_cov`` (``(4, 4)`` or ``(K, 4, 4)``, stored as ``(K, 4, 4)``). ``initial_state``
@@ -103,7 +105,7 @@ class ScenarioConfig:
         :math:`\sigma_x`. ``False``: the truth is the *nominal* trajectory, the straight
         constant-velocity line :math:`x_k = A x_{k-1}` from ``x_0`` (no draw); the tracker's
         motion model (:attr:`model`, with its :math:`\sigma_x`) is the same either way. The
-        ``crossing`` and ``parallel`` presets (:mod:`smcmc.presets`) use ``False``, so that
+        ``crossing`` and ``parallel`` presets (:mod:`smcmc.data.presets`) use ``False``, so that
         their geometry is what their names say (DESIGN.md, "Many targets").
 
     Notes
@@ -172,8 +174,6 @@ class ScenarioConfig:
                 self.lambda_target, self.lambda_clutter, self.clutter_area, self.meas_cov
             )
         else:
-            from smcmc.clutter_map import MappedClutterLikelihood
-
             meas = MappedClutterLikelihood(self.lambda_target, self.clutter_map, self.meas_cov)
         model = TrackingModel(ConstantVelocity(self.dt, self.sigma_x), meas)
         set_(self, "dt", model.motion.dt)
@@ -204,8 +204,6 @@ class ScenarioConfig:
 
     def _post_init_many(self) -> None:
         """The fields of ``K > 1`` targets (see the class docstring)."""
-        from smcmc.multitarget import MultiTargetLikelihood
-
         set_ = object.__setattr__
         k = self.n_targets
         if self.cluster_rate != 0.0:
@@ -254,8 +252,6 @@ class ScenarioConfig:
 
     def _apply_clutter_map(self) -> None:
         """Validate :attr:`clutter_map` and set the clutter fields it fixes."""
-        from smcmc.clutter_map import ClutterMap
-
         cmap = self.clutter_map
         if isinstance(cmap, dict):
             cmap = ClutterMap.from_dict(cmap)
@@ -368,8 +364,6 @@ def _is_default_state(value: Any) -> bool:
 
 def _per_target(name: str, value: Any, k: int, shape: tuple[int, ...]) -> np.ndarray:
     """``value`` as ``(k, *shape)`` floats, one for all targets broadcast; named errors."""
-    from smcmc.multitarget import per_target
-
     try:
         np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -391,7 +385,7 @@ class Scenario:
         ``scans[k]`` is the ``(M_k, 2)`` array of scan ``k + 1`` (target and clutter shuffled).
     prior_mean, prior_cov : ndarray
         Prior of ``x_0``, one interval before the first scan: ``(4,)`` and ``(4, 4)``; with
-        ``K`` targets (a :class:`~smcmc.multitarget.MultiTargetLikelihood`) ``(K, 4)`` and
+        ``K`` targets (a :class:`~smcmc.models.MultiTargetLikelihood`) ``(K, 4)`` and
         ``(K, 4, 4)``, one prior per target.
     truth : ndarray or None
         ``(T, 4)`` true states ``x_1 .. x_T``; ``(T, K, 4)`` with ``K`` targets.

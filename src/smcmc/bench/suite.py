@@ -34,11 +34,11 @@ from numba import njit
 
 from smcmc import _validation as v
 from smcmc import filters, limits, seeds
-from smcmc.io import atomic_write
+from smcmc.atomic import atomic_write
+from smcmc.data.scenario import ScenarioConfig, simulate
 from smcmc.kernels.measurement import loglik_sum
-from smcmc.result import to_jsonable
-from smcmc.scenario import ScenarioConfig, simulate
-from smcmc.tracking import track
+from smcmc.tracking.batch import track
+from smcmc.tracking.result import to_jsonable
 
 #: Mean points per scan of the suite (issue targets: 500 ... 50,000).
 DEFAULT_TOTALS = (500, 2500, 10000, 50000)
@@ -191,7 +191,7 @@ def _run_one(cfg: BenchConfig, scenario, sampler_seed) -> dict[str, Any]:
     n_scans = scenario.n_steps
     points = float(np.mean(scenario.n_points))
     if cfg.method == "particles":
-        from smcmc.peers import particles_bootstrap
+        from smcmc.bench.peers import particles_bootstrap
 
         res = particles_bootstrap(scenario, seed=sampler_seed, **cfg.options)
         n_p = cfg.options.get("n_particles", 500)
@@ -216,7 +216,7 @@ def _audit(cfg: BenchConfig, scenario, sampler_seed) -> float:
 
 def warm_up(configs: Iterable[BenchConfig]) -> None:
     """Load (or compile) every kernel the configurations use, outside any timing
-    (:func:`smcmc.filters.warm_up`; the ``particles`` peer has nothing to load)."""
+    (:func:`smcmc.tracking.warm.warm_up`; the ``particles`` peer has nothing to load)."""
     for cfg in configs:
         filters.warm_up(cfg.method, dict(cfg.options))
         if cfg.audit:

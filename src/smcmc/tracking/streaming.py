@@ -28,16 +28,17 @@ from smcmc import _validation as v
 from smcmc import limits, seeds
 from smcmc.filters import registry
 from smcmc.filters.common import ScanInput
-from smcmc.models import TrackingModel
-from smcmc.problem import _prior, n_targets_of
-from smcmc.tracking import check_iterations, check_method_targets
+from smcmc.models.base import TrackingModel
+from smcmc.tracking.batch import check_iterations, check_method_targets
+from smcmc.tracking.checkpoint import load_tracker, save_tracker
+from smcmc.tracking.problem import _prior, n_targets_of
 
 
 @dataclass(frozen=True)
 class Setup:
     """The validated model and prior a tracker starts from (what a method's stepper reads of a
-    :class:`~smcmc.problem.Problem`): ``prior_mean`` ``(4,)`` and ``prior_cov`` ``(4, 4)`` for
-    one target, ``(K, 4)`` and ``(K, 4, 4)`` for ``K``."""
+    :class:`~smcmc.tracking.problem.Problem`): ``prior_mean`` ``(4,)`` and ``prior_cov``
+    ``(4, 4)`` for one target, ``(K, 4)`` and ``(K, 4, 4)`` for ``K``."""
 
     model: TrackingModel
     prior_mean: np.ndarray
@@ -77,7 +78,7 @@ class ScanUpdate:
         filter's resampled particles); ``None`` for the Gaussian filters.
     seconds : float
         Wall time of the scan's filtering step (the first scan of a process includes numba's
-        compilation unless the method was warmed up, :func:`smcmc.filters.warm_up`).
+        compilation unless the method was warmed up, :func:`smcmc.tracking.warm.warm_up`).
     diagnostics : dict
         ``evaluations`` (likelihood terms computed), and where the method has them
         ``acceptance`` (per move type) and ``subsample_fraction`` (the paper's ``D`` of this
@@ -111,8 +112,8 @@ class Tracker:
     Parameters
     ----------
     model : TrackingModel
-        Motion and measurement model; a :class:`~smcmc.multitarget.MultiTargetLikelihood` of
-        ``K`` targets tracks ``K`` (methods of :data:`smcmc.tracking.MULTI_TARGET_METHODS`).
+        Motion and measurement model; a :class:`~smcmc.models.MultiTargetLikelihood` of
+        ``K`` targets tracks ``K`` (methods of :data:`smcmc.tracking.batch.MULTI_TARGET_METHODS`).
     prior_mean, prior_cov : array_like
         Prior of ``x_0``: ``(4,)`` and ``(4, 4)``; for ``K`` targets ``(K, 4)`` and ``(4, 4)``
         or ``(K, 4, 4)``.
@@ -307,21 +308,17 @@ class Tracker:
     # --- checkpoints -------------------------------------------------------------------------
 
     def save(self, path: str | Path, meta: dict[str, Any] | None = None) -> None:
-        """Write a checkpoint to ``path`` atomically (:mod:`smcmc.checkpoint`): everything
+        """Write a checkpoint to ``path`` atomically (:mod:`smcmc.tracking.checkpoint`): everything
         needed to go on with the same numbers. ``meta``: a JSON-ready dict stored with it
         (``smcmc track --follow`` keeps its input position there), read back as
         :attr:`meta` of the loaded tracker."""
-        from smcmc.checkpoint import save_tracker
-
         save_tracker(self, path, meta)
 
     @classmethod
     def load(cls, path: str | Path) -> Tracker:
         """The tracker a checkpoint holds; a ``ValueError`` naming the file and what is wrong
         for a corrupt, truncated, foreign or newer file."""
-        from smcmc.checkpoint import load_tracker
-
-        return load_tracker(path)
+        return load_tracker(path, Tracker)
 
     def __repr__(self) -> str:
         return (

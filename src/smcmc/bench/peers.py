@@ -33,11 +33,11 @@ import numpy as np
 
 from smcmc import _validation as v
 from smcmc import seeds
+from smcmc.data.scenario import Scenario
 from smcmc.filters.bootstrap import DEFAULT_N_PARTICLES
-from smcmc.metrics import position_rmse
-from smcmc.models import TrackingModel
-from smcmc.problem import Problem, make_problem
-from smcmc.scenario import Scenario
+from smcmc.metrics.accuracy import position_rmse
+from smcmc.models.base import TrackingModel
+from smcmc.tracking.problem import Problem, make_problem
 
 #: Elements per block of the (particles x points) work arrays of the likelihood: 2**16 float64
 #: is 512 KiB per array, which bounds memory whatever N and M_k are and keeps the three work
@@ -45,7 +45,7 @@ from smcmc.scenario import Scenario
 CHUNK_ELEMENTS = 2**16
 
 _INSTALL_HINT = (
-    "smcmc.peers needs Nicolas Chopin's 'particles' library: pip install particles "
+    "smcmc.bench.peers needs Nicolas Chopin's 'particles' library: pip install particles "
     "(or pip install 'smcmc[bench]')"
 )
 
@@ -62,7 +62,7 @@ class PeerResult:
         Filtering variance of each component per scan (``particles`` reports only the
         diagonal).
     rmse : ndarray (T,) or None
-        Position RMSE per scan, as :attr:`smcmc.result.TrackResult.rmse`; ``None`` without
+        Position RMSE per scan, as :attr:`smcmc.tracking.result.TrackResult.rmse`; ``None`` without
         truth.
     seconds : float
         Wall time of the filtering alone (building and running ``particles.SMC``); includes the
@@ -159,7 +159,7 @@ def _library() -> _Library:
     """The parts of ``particles`` used here, and our classes built on it, on first use.
 
     The classes derive from the library's, so they can only exist once it is imported; building
-    them lazily keeps ``import smcmc.peers`` working without the library.
+    them lazily keeps ``import smcmc.bench.peers`` working without the library.
     """
     try:
         from particles import SMC

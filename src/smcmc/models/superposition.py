@@ -8,7 +8,8 @@ clutter map. Per point (Gilholm et al. 2005),
 
 and with the rates known :math:`e^{-\sum_t \lambda_t - \lambda_C}` is a constant. With one
 target this is the paper's eq. (genlik). The derivatives and the one-target bounds are in
-:mod:`smcmc.superposition`; the kernels' record is :class:`smcmc.kernels.targets.Targets`.
+:mod:`smcmc.models.superposition_terms`; the kernels' record is
+:class:`smcmc.kernels.targets.Targets`.
 """
 
 from __future__ import annotations
@@ -20,9 +21,9 @@ from functools import cached_property
 import numpy as np
 
 from smcmc import _validation as v
-from smcmc.clutter_map import ClutterMap
 from smcmc.kernels import targets as kt
-from smcmc.models import MEAS_DIM, PoissonClutterLikelihood, register_measurement_model
+from smcmc.models.base import MEAS_DIM, PoissonClutterLikelihood, register_measurement_model
+from smcmc.models.clutter_map import ClutterMap, MappedClutterLikelihood
 
 
 def per_target(name: str, value, k: int, shape: tuple[int, ...] = ()) -> np.ndarray:
@@ -151,7 +152,7 @@ class MultiTargetLikelihood:
 
     @classmethod
     def warm_up_model(cls, uniform: PoissonClutterLikelihood) -> MultiTargetLikelihood:
-        """A model of this class for :func:`smcmc.filters.warm_up`'s tiny one-target problem:
+        """A model of this class for :func:`smcmc.tracking.warm.warm_up`'s tiny one-target problem:
         ``uniform`` as one target. The kernels' numba types do not depend on ``K`` (records of
         arrays, particles ``(N, K, 4)``), so what it compiles serves every ``K``."""
         return cls([uniform.lambda_target], uniform.meas_cov, uniform.lambda_clutter,
@@ -176,8 +177,6 @@ def indexable(meas) -> bool:
     superposition model, and the one-target models it contains (uniform clutter, a clutter
     map). Another registered measurement model has formulas of its own, reached only through
     the measurement interface."""
-    from smcmc.clutter_map import MappedClutterLikelihood
-
     return type(meas) in (MultiTargetLikelihood, PoissonClutterLikelihood,
                           MappedClutterLikelihood)
 

@@ -38,8 +38,9 @@ import numpy as np
 
 from smcmc import _validation as v
 from smcmc import limits
+from smcmc.atomic import atomic_write
 from smcmc.kernels import clutter_map as kcm
-from smcmc.models import PoissonClutterLikelihood, register_measurement_model
+from smcmc.models.base import PoissonClutterLikelihood, register_measurement_model
 
 #: Points of the sampled (log kappa) range at which the derivative bounds are evaluated; see
 #: :attr:`MappedClutterLikelihood.hessian_bound`.
@@ -194,8 +195,6 @@ class ClutterMap:
 
     def save(self, path: str | Path) -> None:
         """Write the map as ``.npz`` or ``.csv`` (read back bit for bit by :meth:`from_file`)."""
-        from smcmc.io import atomic_write
-
         path = Path(path)
         suffix = path.suffix.lower()
         if suffix == ".npz":
@@ -498,7 +497,7 @@ class MappedClutterLikelihood:
     @classmethod
     def warm_up_model(cls, uniform: PoissonClutterLikelihood) -> MappedClutterLikelihood:
         """A model of this class whose records have the same numba type as every other's, for
-        :func:`smcmc.filters.warm_up`: the uniform ``uniform`` as a one-cell map over a square
+        :func:`smcmc.tracking.warm.warm_up`: the uniform ``uniform`` as a one-cell map over a square
         of its clutter area, centred at the origin."""
         h = 0.5 * math.sqrt(uniform.clutter_area)
         cmap = ClutterMap.uniform(uniform.clutter_density, (-h, h, -h, h))
