@@ -31,9 +31,11 @@ docs: $(VENV)/.installed
 	$(BIN)/python -m pip install --quiet -e ".[test,docs]"
 	$(BIN)/python -m sphinx -W --keep-going -b html docs docs/_build/html
 
-# numba caches kernels beside their sources and misses changes in a kernel's dependencies.
+# numba caches kernels beside their sources (pytest's workers: in build/numba-cache) and
+# misses changes in a kernel's dependencies.
 clean-cache:
 	find src -name '*.nbi' -delete -o -name '*.nbc' -delete
+	rm -rf build/numba-cache
 
 clean: clean-cache
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache

@@ -6,15 +6,41 @@ immutable, so that the expensive part of the battery is only the filter runs the
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
+import os
+from pathlib import Path
 
-from smcmc import (
+#: Where the test workers keep their numba caches, one folder each (``make clean-cache``
+#: empties it, as it does the cache beside the sources).
+NUMBA_TEST_CACHE = Path(__file__).resolve().parents[1] / "build" / "numba-cache"
+
+# Under pytest-xdist each worker, and every process it starts, compiles into a numba cache of
+# its own. numba reads a function's cache index, adds an entry and writes it back without a
+# lock: two processes saving two signatures of one kernel at once can leave an index entry
+# that names the other's data file (numba issue 4807), which the next process loads as the
+# wrong compiled function. numba reads its environment when first imported, which pytest did
+# for the warning filter of pyproject.toml: read again here, before any kernel is defined.
+if _worker := os.environ.get("PYTEST_XDIST_WORKER"):
+    import numba.core.config
+
+    os.environ["NUMBA_CACHE_DIR"] = str(
+        Path(os.environ.get("NUMBA_CACHE_DIR") or NUMBA_TEST_CACHE) / _worker
+    )
+    numba.core.config.reload_config()
+    # One worker a core: a worker's OpenMP threads (scikit-learn's k-means) would only contend
+    # with the other worker, and OpenMP's waits spin: k-means took three times as long on a busy
+    # machine.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from smcmc import (  # noqa: E402
     ConstantVelocity,
     PoissonClutterLikelihood,
     ScenarioConfig,
     TrackingModel,
     simulate,
+    track,
 )
 
 #: Measurement covariances Sigma exercised by the model tests: isotropic, isotropic but small,
@@ -58,6 +84,31 @@ def likelihood(meas_cov, rates) -> PoissonClutterLikelihood:
 @pytest.fixture(scope="session")
 def model(likelihood) -> TrackingModel:
     return TrackingModel(ConstantVelocity(), likelihood)
+
+
+#: The paired comparisons' scenarios: seeds 100-109 of the paper's default scene, sampler
+#: seeds 0-9.
+TEN_SEEDS = range(10)
+
+
+@pytest.fixture(scope="session")
+def ten_seed_scenarios() -> list:
+    """The paper's default scene on scenario seeds 100 + s, s in :data:`TEN_SEEDS`."""
+    return [simulate(ScenarioConfig(), seed=100 + s) for s in TEN_SEEDS]
+
+
+@pytest.fixture(scope="session")
+def ten_seed_standard_rmse(ten_seed_scenarios) -> list[float]:
+    """The standard sampler's mean RMSE on each of :func:`ten_seed_scenarios` with sampler seed
+    s: the reference of every method compared with it over ten seeds, computed once."""
+    return [track(sc, method="standard", seed=s).mean_rmse
+            for s, sc in zip(TEN_SEEDS, ten_seed_scenarios, strict=True)]
+
+
+@pytest.fixture(scope="session")
+def numba_test_cache() -> Path:
+    """:data:`NUMBA_TEST_CACHE`, for the tests whose processes need a numba cache apart."""
+    return NUMBA_TEST_CACHE
 
 
 @pytest.fixture

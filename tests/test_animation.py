@@ -1,4 +1,4 @@
-"""The animated GIF of a run (``smcmc.animation``) and ``smcmc track --animate``.
+"""The animated GIF of a run (``smcmc.figures.animation``) and ``smcmc track --animate``.
 
 Most tests animate a :class:`~smcmc.TrackResult` built by hand, so that they need no sampler;
 the command-line test runs the Kalman filter, which compiles nothing. Every GIF is read back
@@ -14,7 +14,7 @@ import pytest
 from PIL import Image
 
 from smcmc import TrackResult, cli
-from smcmc.animation import animate, check_animation_path, frame_scans, points_in_view
+from smcmc.figures.animation import animate, check_animation_path, frame_scans, points_in_view
 
 
 def fake_result(

@@ -9,8 +9,18 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from smcmc import benchmark as b
+from smcmc.bench import suite as b
 from smcmc.cli import main
+
+
+def _exit_and_stderr(argv: list[str], capsys) -> tuple[int, str]:
+    """``smcmc ARGV`` in this process, as the shell would see it: exit code and stderr."""
+    capsys.readouterr()
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = 0 if exc.code is None else int(exc.code)
+    return code, capsys.readouterr().err
 
 
 def _raw(rows):
@@ -69,7 +79,7 @@ def test_same_seed_same_numbers_in_another_process(tmp_path):
     raw = b.run_suite(tmp_path / "a", totals=[100], n_seeds=1, configs=configs, n_steps=2,
                       audit_seeds=0)
     code = (
-        "import sys; from smcmc import benchmark as b; "
+        "import sys; from smcmc.bench import suite as b; "
         "c = [x for x in b.CONFIGS if x.name in ('standard', 'fast')]; "
         "b.run_suite(sys.argv[1], totals=[100], n_seeds=1, configs=c, n_steps=2, audit_seeds=0)"
     )
@@ -94,13 +104,11 @@ def test_bench_command_prints_table_and_writes_results(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv", [["--seeds", "0"], ["--totals", "-5"], ["--configs", "nope"]])
-def test_bench_command_bad_input_is_one_line_and_exit_2(tmp_path, argv):
-    proc = subprocess.run(
-        [sys.executable, "-m", "smcmc", "bench", "--out", str(tmp_path), "--no-progress", *argv],
-        capture_output=True, text=True, timeout=120,
-    )
-    assert proc.returncode == 2
-    assert proc.stderr.startswith("smcmc: error:") and proc.stderr.count("\n") == 1
+def test_bench_command_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv):
+    code, err = _exit_and_stderr(["bench", "--out", str(tmp_path), "--no-progress", *argv],
+                                 capsys)
+    assert code == 2
+    assert err.startswith("smcmc: error:") and err.count("\n") == 1
 
 
 # --- a study's cells side by side (smcmc bench --suite STUDY) ---------------------------------
@@ -180,26 +188,20 @@ def test_bench_study_suite_command_prints_the_table(tmp_path, cells_study, capsy
         assert (out / f).stat().st_size > 0
 
 
-def test_bench_regimes_suite_reads_the_built_in_study():
+def test_bench_regimes_suite_reads_the_built_in_study(capsys):
     from smcmc.experiments import load_study
 
     study = load_study("regimes")
     assert "paper" in [s.label for s in study.resolve()]
-    proc = subprocess.run(
-        [sys.executable, "-m", "smcmc", "bench", "--suite", "regimes", "--cells", "nope",
-         "--no-progress"],
-        capture_output=True, text=True, timeout=120,
-    )
-    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
-    assert "cells: unknown 'nope'" in proc.stderr and "target=2" in proc.stderr
+    code, err = _exit_and_stderr(["bench", "--suite", "regimes", "--cells", "nope",
+                                  "--no-progress"], capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert "cells: unknown 'nope'" in err and "target=2" in err
 
 
 @pytest.mark.parametrize("argv", [["--totals", "100"], ["--n-steps", "3"],
                                   ["--audit-seeds", "1"]])
-def test_main_suite_flags_are_refused_for_a_study_suite(tmp_path, cells_study, argv):
-    proc = subprocess.run(
-        [sys.executable, "-m", "smcmc", "bench", "--suite", str(cells_study), "--out",
-         str(tmp_path), "--no-progress", *argv],
-        capture_output=True, text=True, timeout=120,
-    )
-    assert proc.returncode == 2 and proc.stderr.startswith("smcmc: error: " + argv[0])
+def test_main_suite_flags_are_refused_for_a_study_suite(tmp_path, cells_study, capsys, argv):
+    code, err = _exit_and_stderr(["bench", "--suite", str(cells_study), "--out", str(tmp_path),
+                                  "--no-progress", *argv], capsys)
+    assert code == 2 and err.startswith("smcmc: error: " + argv[0])

@@ -1,4 +1,4 @@
-"""Calibration metrics (src/smcmc/metrics.py: nees, position_coverage, lost_track).
+"""Calibration metrics (src/smcmc/metrics/accuracy.py: nees, position_coverage, lost_track).
 
 Two layers. On synthetic Gaussian draws whose covariance is exact, the metrics must say
 "calibrated" within a Monte Carlo bound, and the same check must reject an overconfident

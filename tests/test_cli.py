@@ -16,6 +16,7 @@ import pytest
 
 import smcmc
 from smcmc import cli
+from smcmc.data.io import read_truth
 
 SCENARIO = ["--n-steps", "3", "--lambda-target", "20", "--lambda-clutter", "50"]
 ITERS = ["--n-iter", "60", "--n-burn", "10"]
@@ -84,7 +85,7 @@ def test_simulate_prints_one_line_and_writes_the_files(tmp_path, capsys):
     assert len(data.scans) == 3
     for got, want in zip(data.scans, expected.scans, strict=True):
         np.testing.assert_array_equal(got, want)
-    np.testing.assert_array_equal(cli.read_truth(truth), expected.truth)
+    np.testing.assert_array_equal(read_truth(truth), expected.truth)
 
 
 def test_simulate_npz_holds_the_whole_scenario(files):
@@ -395,6 +396,35 @@ def test_n_steps_shorter_than_the_file(files, capsys):
     assert_one_line_error(capsys, code, "--n-steps")
 
 
+#: One-line errors of the command line: name -> (argv, a fragment of the stderr line).
+PROCESS_ERRORS = {
+    "nan": (["track", "--scans", "nan.csv"], "NaN"),
+    "missing": (["track", "--scans", "missing.parquet"], "does not exist"),
+    "usage": (["track", "--n-iter", "ten"], "--n-iter"),
+    "negative-lambda": (["simulate", "--out", "s.csv", "--lambda-target", "-1"], "lambda_target"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(PROCESS_ERRORS))
+def test_main_prints_one_line_and_exits_2(tmp_path, capsys, monkeypatch, case):
+    args, fragment = PROCESS_ERRORS[case]
+    write_text(tmp_path / "nan.csv", "scan,x,y\n0,1.0,nan\n")
+    monkeypatch.chdir(tmp_path)
+    code = run(args)
+    captured = capsys.readouterr()
+    assert code == 2
+    assert "Traceback" not in captured.err
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("smcmc: error: ") and fragment in lines[0]
+    assert captured.out == ""
+
+
+def test_help_lists_the_subcommands(capsys):
+    assert run(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert "simulate" in out and "track" in out
+
+
 # ----------------------------------------------------------------------------------------------
 # the real process: `python -m smcmc`
 
@@ -409,17 +439,12 @@ def smcmc_process(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     )
 
 
-@pytest.mark.parametrize(
-    ("args", "fragment"),
-    [
-        (["track", "--scans", "nan.csv"], "NaN"),
-        (["track", "--scans", "missing.parquet"], "does not exist"),
-        (["track", "--n-iter", "ten"], "--n-iter"),
-        (["simulate", "--out", "s.csv", "--lambda-target", "-1"], "lambda_target"),
-    ],
-    ids=["nan", "missing", "usage", "negative-lambda"],
-)
-def test_process_prints_one_line_and_exits_2(tmp_path, args, fragment):
+# Each process pays the import of numba and the rest (seconds): an error raised by the library
+# and one by the argument parser stand for the others, which test_main_prints_one_line_and_exits_2
+# runs in this process.
+@pytest.mark.parametrize("case", ["nan", "usage"])
+def test_process_prints_one_line_and_exits_2(tmp_path, case):
+    args, fragment = PROCESS_ERRORS[case]
     write_text(tmp_path / "nan.csv", "scan,x,y\n0,1.0,nan\n")
     proc = smcmc_process(*args, cwd=tmp_path)
     assert proc.returncode == 2
@@ -427,9 +452,3 @@ def test_process_prints_one_line_and_exits_2(tmp_path, args, fragment):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("smcmc: error: ") and fragment in lines[0]
     assert proc.stdout == ""
-
-
-def test_process_help(tmp_path):
-    proc = smcmc_process("--help", cwd=tmp_path)
-    assert proc.returncode == 0
-    assert "simulate" in proc.stdout and "track" in proc.stdout

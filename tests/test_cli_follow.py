@@ -112,7 +112,7 @@ def test_stdin_without_times_header_or_empty_scan_marker(scans, capsys, monkeypa
 
 
 def test_several_targets_from_a_prior_table(tmp_path, capsys):
-    sc = smcmc.simulate(smcmc.presets.preset("parallel", n_steps=3, lambda_target=30.0,
+    sc = smcmc.simulate(smcmc.data.presets.preset("parallel", n_steps=3, lambda_target=30.0,
                                              lambda_clutter=100.0), seed=2)
     prior = tmp_path / "prior.csv"
     rows = ["x,y,vx,vy,var_x,var_y,var_vx,var_vy"] + [

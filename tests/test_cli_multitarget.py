@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 
 import smcmc
-from smcmc.io import read_truth, write_truth
+from smcmc.data.io import read_truth, write_truth
 from test_cli import assert_one_line_error, run, run_json
 
 K = 2

@@ -1,15 +1,15 @@
-"""The cluster-then-track baseline (src/smcmc/cluster_track.py): where it is good enough, where
-it breaks, and bad input."""
+"""The cluster-then-track baseline (src/smcmc/bench/cluster_track.py): where it is good enough,
+where it breaks, and bad input."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from smcmc.cluster_track import cluster_track
+from smcmc.bench.cluster_track import cluster_track
 from smcmc.kalman import kalman_scan
+from smcmc.metrics.target_sets import assigned_rmse, gospa_series
 from smcmc.models import ConstantVelocity
-from smcmc.multitarget_metrics import assigned_rmse, gospa_series
 
 MOTION = ConstantVelocity(dt=1.0, sigma_x=0.5)
 PRIOR_COV = np.diag([1.0, 1.0, 0.1, 0.1])

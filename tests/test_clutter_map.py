@@ -16,17 +16,18 @@ import pytest
 import smcmc
 from derivative_checks import cubic, directions, point_bounds_within_the_ball
 from smcmc import cli, filters
-from smcmc.clutter_map import ClutterMap, MappedClutterLikelihood
 from smcmc.kernels import clutter_map as kcm
 from smcmc.kernels import likelihood as lk
 from smcmc.kernels import measurement as km
-from smcmc.models import (
+from smcmc.models.base import (
     PoissonClutterLikelihood,
     TrackingModel,
     hessian_profile,
     sup_over_radius,
     third_profile,
 )
+from smcmc.models.clutter_map import ClutterMap, MappedClutterLikelihood
+from smcmc.tracking import warm
 
 EXTENT = (-12.0, 12.0, -12.0, 12.0)
 
@@ -262,7 +263,7 @@ def test_records_carry_c_and_log_c_aligned_with_the_points_and_packed_rows_carry
 
 
 def test_the_numpy_peer_reads_the_per_point_intensities(wide):
-    from smcmc.peers import scan_log_likelihood
+    from smcmc.bench.peers import scan_log_likelihood
 
     meas, model = wide
     z = np.random.default_rng(4).uniform(-11.0, 11.0, (400, 2))
@@ -406,7 +407,7 @@ def test_track_refuses_points_outside_the_map_naming_the_scan():
 def test_warm_up_covers_the_map_model():
     meas = MappedClutterLikelihood(20.0, _wide_map())
     filters.warm_up("standard", {}, measurement=meas)
-    assert any(k.endswith("MappedClutterLikelihood") for k in filters.registry._WARM)
+    assert any(k.endswith("MappedClutterLikelihood") for k in warm._WARM)
 
 
 def test_models_compare_by_value():

@@ -427,16 +427,19 @@ def test_quick_run_writes_labelled_figures_and_report(tmp_path, monkeypatch):
     assert os.path.getsize(out / "report.md") > 0
 
 
-def test_module_entry_point_prints_one_line_error_and_exits_2():
-    proc = subprocess.run(
-        [sys.executable, "-m", "smcmc", "experiment", "nonesuch"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert proc.returncode == 2
-    assert proc.stderr.startswith("smcmc: error: unknown study 'nonesuch'")
-    assert proc.stderr.count("\n") == 1
+def test_unknown_study_prints_one_line_error_and_exits_2(capsys):
+    # In this process: tests/test_cli.py runs the module entry point itself.
+    from smcmc.cli import main
+
+    capsys.readouterr()
+    try:
+        code = main(["experiment", "nonesuch"])
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith("smcmc: error: unknown study 'nonesuch'")
+    assert err.count("\n") == 1
 
 
 # --- the regime sweep, restricted and optional methods, the [quick] table ---------------------

@@ -270,12 +270,11 @@ def test_accounting():
 
 
 @pytest.mark.parametrize(("method", "options"), [FAST, DELAYED])
-def test_rmse_matches_standard_over_ten_seeds(method, options):
-    fast, std = [], []
-    for seed in range(10):
-        sc = smcmc.simulate(smcmc.ScenarioConfig(), seed=100 + seed)
-        fast.append(smcmc.track(sc, method=method, seed=seed, **options).mean_rmse)
-        std.append(smcmc.track(sc, method="standard", seed=seed).mean_rmse)
+def test_rmse_matches_standard_over_ten_seeds(ten_seed_scenarios, ten_seed_standard_rmse,
+                                              method, options):
+    fast = [smcmc.track(sc, method=method, seed=seed, **options).mean_rmse
+            for seed, sc in enumerate(ten_seed_scenarios)]
+    std = ten_seed_standard_rmse  # seed s: scenario seed 100 + s, the same sampler seed
     # Mean RMSE within 10% of the standard filter's on the same scenarios: each mean has a
     # standard error of about 4% of itself over 10 seeds (benchmarks/RESULTS.md), so 10% is
     # > 1.7 se of the paired difference even before pairing removes the scenario noise.
@@ -313,7 +312,7 @@ def _chains(problem, prev, kernel, zshift=0.0, n_chains=6, n_iter=3000, n_burn=5
     from smcmc.kernels.moves import Chain, default_moves
     from smcmc.kernels.screened import ScreenConfig, screened_scan
     from smcmc.kernels.smcmc import standard_scan
-    from smcmc.problem import target_blocks
+    from smcmc.tracking.problem import target_blocks
 
     meas = problem.model.measurement
     motion = problem.motion_matrices(1)
@@ -494,7 +493,7 @@ def test_moves_are_rows_and_a_refinement_moves_only_its_block():
     refines block 1 only never changes block 0, and the counters have one column per row."""
     from smcmc.kernels.moves import ALL_BLOCKS, MOVE_JOINT, MOVE_REFINE, Chain, default_moves
     from smcmc.kernels.smcmc import standard_scan
-    from smcmc.problem import _motion_matrices
+    from smcmc.tracking.problem import _motion_matrices
 
     sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=1), seed=3)
     motion = _motion_matrices(sc.model, 1.0)

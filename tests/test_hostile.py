@@ -3,10 +3,11 @@ that cannot be written.
 
 Each case is a command a careful user could type. The answer must be exit code 2 and exactly one
 line ``smcmc: error: ...`` on stderr that names the culprit, never a traceback. The cases that
-would allocate without bound run ``python -m smcmc`` in a subprocess under an address-space
-limit (:data:`MEMORY_LIMIT`; a normal run maps about 0.8-1 GiB, numba and LLVM included), so a
-regression fails the test instead of taking the machine's memory; the others run
-``smcmc.cli.main`` in this process.
+would allocate without bound run in a subprocess under an address-space limit
+(:data:`MEMORY_LIMIT`; a normal run maps about 0.8-1 GiB, numba and LLVM included), so a
+regression fails the test instead of taking the machine's memory: one process runs all of them
+through ``smcmc.cli.main`` (:func:`limited`), and a legal large run is ``python -m smcmc``
+itself; the others run ``smcmc.cli.main`` in this process.
 """
 
 from __future__ import annotations
@@ -25,9 +26,9 @@ import pandas as pd
 import pytest
 
 import smcmc
-from smcmc import benchmark as b
-from smcmc import cli, limits
-from smcmc import io as smcmc_io
+from smcmc import atomic, cli, limits
+from smcmc.bench import suite as b
+from smcmc.cli import simulate as simulate_command
 
 #: Address-space limit of the subprocess cases: 4 GiB, four times what a normal run maps.
 MEMORY_LIMIT = 4 << 30
@@ -61,6 +62,109 @@ def smcmc_process(*args: str, cwd: Path, env: dict | None = None) -> subprocess.
         [sys.executable, "-m", "smcmc", *args],
         cwd=cwd, env=e, capture_output=True, text=True, timeout=300, preexec_fn=_limit_memory,
     )
+
+
+#: Runs ``smcmc.cli.main`` on each case of the JSON list on stdin (``argv``, ``cwd``) and prints
+#: what each would have given as a process: exit code, stdout and stderr, an exception that
+#: escapes ``main`` printed as the interpreter prints it, with exit code 1.
+_LIMITED_RUNNER = """
+import contextlib, io, json, os, sys, traceback
+from smcmc.cli import main
+results = []
+for case in json.load(sys.stdin):
+    os.chdir(case["cwd"])
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(case["argv"])
+        except SystemExit as exc:
+            code = 0 if exc.code is None else exc.code
+            if not isinstance(code, int):
+                print(code, file=sys.stderr)
+                code = 1
+        except BaseException:
+            traceback.print_exc()
+            code = 1
+    results.append({"returncode": code, "stdout": out.getvalue(), "stderr": err.getvalue()})
+print(json.dumps(results))
+"""
+
+
+def _write_typo_csv(folder: Path) -> None:
+    # One row with scan = 200000 among 3 real scans would silently track 200,001 scans.
+    rows = [f"{k},{x},{x}" for k in (0, 1, 2) for x in (0.5, 1.5)] + ["200000,1.0,1.0"]
+    (folder / "typo.csv").write_text("scan,x,y\n" + "\n".join(rows) + "\n")
+
+
+def _write_bomb_npz(folder: Path) -> None:
+    # np.load allocates from the header's shape before reading any data: 10^12 float64 here.
+    with zipfile.ZipFile(folder / "bomb.npz", "w") as z:
+        buf = io.BytesIO()
+        np.lib.format.write_array_header_1_0(
+            buf, {"descr": "<f8", "fortran_order": False, "shape": (10**12,)}
+        )
+        z.writestr("x.npy", buf.getvalue() + b"\0" * 64)
+        for name in ("scan", "y"):
+            col = io.BytesIO()
+            np.save(col, np.zeros(3))
+            z.writestr(f"{name}.npy", col.getvalue())
+
+
+#: The sizes whose memory is refused before allocating (tested in this order).
+SIZE_CASES = {
+    "simulate-rate": ["simulate", "--out", "x.npz", "--n-steps", "1", "--lambda-target", "1e9",
+                      "--lambda-clutter", "0"],
+    "simulate-scans": ["simulate", "--out", "x.npz", "--n-steps", "100000000",
+                       "--lambda-target", "1", "--lambda-clutter", "0"],
+    "track-rate": ["track", "--lambda-target", "1e9", "--lambda-clutter", "0", "--n-steps", "3"],
+    "n-iter": ["track", *SMALL, "--n-iter", "100000000000"],
+    "n-particles": ["track", *SMALL, "--method", "bootstrap", "--n-particles", "10000000000"],
+    "compare-iters": ["track", *SMALL, "--method", "subsampled", "--compare", "standard",
+                      "--n-iter", "3000000000"],
+    "bench-seeds": ["bench", "--totals", "100", "--seeds", "1000000000", "--configs", "standard",
+                    "--out", "b", "--no-progress"],
+    "bench-totals": ["bench", "--totals", "1e12", "--seeds", "1", "--configs", "standard",
+                     "--out", "b", "--no-progress"],
+    "experiment-runs": ["experiment", "ratio", "--runs", "1000000000", "--out", "s",
+                        "--no-progress"],
+}
+#: The commands that run under :data:`MEMORY_LIMIT`: name -> (argv, what writes the files it
+#: reads into its folder first). Each runs in a folder of its own.
+LIMITED_CASES = {
+    **{name: (argv, None) for name, argv in SIZE_CASES.items()},
+    "typo": (["track", "--scans", "typo.csv", *ITERS], _write_typo_csv),
+    "bomb": (["track", "--scans", "bomb.npz", *ITERS], _write_bomb_npz),
+    "huge-dt": (["simulate", "--out", "x.npz", "--dt", "1e308"], None),
+    "bad-plot": (["track", *SMALL, *ITERS, "--json", "--plot", "/proc/fig.png"], None),
+}
+
+
+@pytest.fixture(scope="module")
+def limited(tmp_path_factory) -> dict[str, tuple[subprocess.CompletedProcess, Path]]:
+    """Every case of :data:`LIMITED_CASES` run in one process under :data:`MEMORY_LIMIT`
+    (a process each would pay the import of numba and the rest a dozen times): its result as a
+    process's, and its folder."""
+    folders = {}
+    for name, (_, write) in LIMITED_CASES.items():
+        folders[name] = tmp_path_factory.mktemp(f"limited-{name}")
+        if write is not None:
+            write(folders[name])
+    cases = [{"argv": argv, "cwd": str(folders[name])}
+             for name, (argv, _) in LIMITED_CASES.items()]
+    e = dict(os.environ)
+    e["PYTHONPATH"] = os.pathsep.join([SRC, *filter(None, [e.get("PYTHONPATH")])])
+    e.pop(limits.ENV_VAR, None)
+    proc = subprocess.run(
+        [sys.executable, "-c", _LIMITED_RUNNER], input=json.dumps(cases), env=e,
+        capture_output=True, text=True, timeout=300, preexec_fn=_limit_memory,
+    )
+    assert proc.returncode == 0, proc.stderr
+    results = json.loads(proc.stdout.strip().splitlines()[-1])
+    return {
+        name: (subprocess.CompletedProcess(argv, r["returncode"], r["stdout"], r["stderr"]),
+               folders[name])
+        for (name, (argv, _)), r in zip(LIMITED_CASES.items(), results, strict=True)
+    }
 
 
 def assert_process_error(proc: subprocess.CompletedProcess, *fragments: str) -> str:
@@ -117,59 +221,36 @@ def _archive_fields(path: Path) -> dict[str, np.ndarray]:
 
 @linux_only
 @pytest.mark.parametrize(
-    ("args", "fragments"),
+    ("case", "fragments"),
     [
-        (["simulate", "--out", "x.npz", "--n-steps", "1", "--lambda-target", "1e9",
-          "--lambda-clutter", "0"], ["lambda_target", "1e+09", "memory", "limit"]),
-        (["simulate", "--out", "x.npz", "--n-steps", "100000000", "--lambda-target", "1",
-          "--lambda-clutter", "0"], ["n_steps", "1e+08", "memory"]),
-        (["track", "--lambda-target", "1e9", "--lambda-clutter", "0", "--n-steps", "3"],
-         ["lambda_target", "1e+09", "memory"]),
-        (["track", *SMALL, "--n-iter", "100000000000"], ["n_iter", "1e+11", "memory"]),
-        (["track", *SMALL, "--method", "bootstrap", "--n-particles", "10000000000"],
-         ["n_particles", "1e+10", "memory"]),
-        (["track", *SMALL, "--method", "subsampled", "--compare", "standard", "--n-iter",
-          "3000000000"], ["n_iter", "memory"]),
-        (["bench", "--totals", "100", "--seeds", "1000000000", "--configs", "standard",
-          "--out", "b", "--no-progress"], ["seeds", "memory"]),
-        (["bench", "--totals", "1e12", "--seeds", "1", "--configs", "standard", "--out", "b",
-          "--no-progress"], ["totals", "1e+12", "memory"]),
-        (["experiment", "ratio", "--runs", "1000000000", "--out", "s", "--no-progress"],
-         ["runs", "1,000,000,000", "memory"]),
+        ("simulate-rate", ["lambda_target", "1e+09", "memory", "limit"]),
+        ("simulate-scans", ["n_steps", "1e+08", "memory"]),
+        ("track-rate", ["lambda_target", "1e+09", "memory"]),
+        ("n-iter", ["n_iter", "1e+11", "memory"]),
+        ("n-particles", ["n_particles", "1e+10", "memory"]),
+        ("compare-iters", ["n_iter", "memory"]),
+        ("bench-seeds", ["seeds", "memory"]),
+        ("bench-totals", ["totals", "1e+12", "memory"]),
+        ("experiment-runs", ["runs", "1,000,000,000", "memory"]),
     ],
-    ids=["simulate-rate", "simulate-scans", "track-rate", "n-iter", "n-particles",
-         "compare-iters", "bench-seeds", "bench-totals", "experiment-runs"],
+    ids=list(SIZE_CASES),
 )
-def test_sizes_beyond_memory_are_refused_before_allocating(tmp_path, args, fragments):
-    proc = smcmc_process(*args, cwd=tmp_path)
+def test_sizes_beyond_memory_are_refused_before_allocating(limited, case, fragments):
+    proc, folder = limited[case]
     assert_process_error(proc, *fragments)
-    assert not (tmp_path / "x.npz").exists()
+    assert not (folder / "x.npz").exists()
 
 
 @linux_only
-def test_mistyped_scan_index_is_refused(tmp_path):
-    # One row with scan = 200000 among 3 real scans would silently track 200,001 scans.
-    rows = [f"{k},{x},{x}" for k in (0, 1, 2) for x in (0.5, 1.5)] + ["200000,1.0,1.0"]
-    (tmp_path / "typo.csv").write_text("scan,x,y\n" + "\n".join(rows) + "\n")
-    proc = smcmc_process("track", "--scans", "typo.csv", *ITERS, cwd=tmp_path)
+def test_mistyped_scan_index_is_refused(limited):
+    proc, _ = limited["typo"]
     line = assert_process_error(proc, "typo.csv", "'scan'", "200000", "--n-steps 200001")
     assert "200,001 scans" in line
 
 
 @linux_only
-def test_array_header_asking_for_terabytes_is_refused(tmp_path):
-    # np.load allocates from the header's shape before reading any data: 10^12 float64 here.
-    with zipfile.ZipFile(tmp_path / "bomb.npz", "w") as z:
-        buf = io.BytesIO()
-        np.lib.format.write_array_header_1_0(
-            buf, {"descr": "<f8", "fortran_order": False, "shape": (10**12,)}
-        )
-        z.writestr("x.npy", buf.getvalue() + b"\0" * 64)
-        for name in ("scan", "y"):
-            col = io.BytesIO()
-            np.save(col, np.zeros(3))
-            z.writestr(f"{name}.npy", col.getvalue())
-    proc = smcmc_process("track", "--scans", "bomb.npz", *ITERS, cwd=tmp_path)
+def test_array_header_asking_for_terabytes_is_refused(limited):
+    proc, _ = limited["bomb"]
     assert_process_error(proc, "bomb.npz", "'x'", "memory")
 
 
@@ -219,7 +300,7 @@ def test_an_allocation_that_fails_anyway_is_one_line(tmp_path, capsys, monkeypat
     def no_memory(*args, **kwargs):
         raise MemoryError("Unable to allocate 14.9 GiB for an array")
 
-    monkeypatch.setattr(smcmc, "simulate", no_memory)
+    monkeypatch.setattr(simulate_command, "simulate", no_memory)
     assert_error(capsys, ["simulate", "--out", str(tmp_path / "x.npz"), *SMALL],
                  "out of memory", "14.9 GiB", "SMCMC_MEMORY_LIMIT")
 
@@ -261,8 +342,8 @@ def test_library_calls_name_the_size_too(monkeypatch):
 
 
 @linux_only
-def test_huge_interval_is_one_line_not_an_overflow_traceback(tmp_path):
-    proc = smcmc_process("simulate", "--out", "x.npz", "--dt", "1e308", cwd=tmp_path)
+def test_huge_interval_is_one_line_not_an_overflow_traceback(limited):
+    proc, _ = limited["huge-dt"]
     assert_process_error(proc, "dt", "1e+308")
 
 
@@ -455,9 +536,8 @@ def test_unwritable_outputs_are_refused_before_the_work(tmp_path, capsys):
 
 
 @linux_only
-def test_json_with_a_bad_plot_path_fails_at_once_naming_plot(tmp_path):
-    proc = smcmc_process("track", *SMALL, *ITERS, "--json", "--plot", "/proc/fig.png",
-                         cwd=tmp_path)
+def test_json_with_a_bad_plot_path_fails_at_once_naming_plot(limited):
+    proc, _ = limited["bad-plot"]
     assert_process_error(proc, "--plot", "/proc/fig.png")
     assert proc.stdout == ""
 
@@ -465,7 +545,7 @@ def test_json_with_a_bad_plot_path_fails_at_once_naming_plot(tmp_path):
 @pytest.mark.parametrize("as_json", [True, False], ids=["json", "table"])
 def test_a_figure_that_fails_after_the_work_keeps_the_results(tmp_path, capsys, monkeypatch,
                                                               as_json):
-    from smcmc import plotting
+    from smcmc.figures import plotting
 
     def disk_full(*args, **kwargs):
         raise OSError(errno.ENOSPC, "No space left on device")
@@ -491,13 +571,13 @@ def test_write_errors_name_the_target_not_the_temporary_file(tmp_path):
         raise OSError(errno.ENOSPC, "No space left on device", str(tmp))
 
     with pytest.raises(OSError, match=r"summary.csv") as info:
-        smcmc_io.atomic_write(target, disk_full)
+        atomic.atomic_write(target, disk_full)
     assert info.value.errno == errno.ENOSPC and ".tmp" not in str(info.value)
     assert list(target.parent.iterdir()) == []  # no temporary file left behind
     blocker = tmp_path / "file.txt"
     blocker.write_text("x")
     with pytest.raises(OSError, match=r"x.npz") as info:
-        smcmc_io.atomic_write(blocker / "x.npz", lambda tmp: tmp.write_text("y"))
+        atomic.atomic_write(blocker / "x.npz", lambda tmp: tmp.write_text("y"))
     assert ".tmp" not in str(info.value)
 
 
@@ -507,13 +587,13 @@ BENCH = ["bench", "--totals", "100", "--seeds", "1", "--n-steps", "2", "--config
 
 def test_bench_outputs_are_atomic_and_a_failed_one_keeps_the_table(tmp_path, capsys,
                                                                    monkeypatch):
-    from smcmc import benchmark_command
+    from smcmc.bench import command as benchmark_command
 
     written = []
 
     def recording(path, write):
         written.append(Path(path).name)
-        smcmc_io.atomic_write(path, write)
+        atomic.atomic_write(path, write)
 
     monkeypatch.setattr(benchmark_command, "atomic_write", recording)
     out = tmp_path / "res"

@@ -1,4 +1,4 @@
-"""Reading and writing scans and scenarios (src/smcmc/io.py)."""
+"""Reading and writing scans and scenarios (src/smcmc/data/io.py)."""
 
 from __future__ import annotations
 

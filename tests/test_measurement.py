@@ -3,6 +3,7 @@ dispatch by record type, and a new model as one module plus its registration."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import subprocess
@@ -11,6 +12,7 @@ import types
 from pathlib import Path
 from typing import NamedTuple
 
+import numba
 import numpy as np
 import pytest
 
@@ -74,16 +76,30 @@ print(json.dumps({
 """
 
 
-def test_a_new_model_is_one_module_and_reaches_the_samplers(tmp_path):
+def _toy_cache(root: Path) -> Path:
+    """The numba cache of the toy model's processes, named by what their compiled code is
+    built from: numba checks only each kernel's own source file, and the toy model's functions
+    are inlined into kernels whose files do not change with it."""
+    toy = Path(__file__).with_name("toy_model.py")
+    digest = hashlib.sha256(f"{numba.__version__} {sys.version}".encode())
+    kernels = SRC / "smcmc" / "kernels"
+    for path in [*sorted(kernels.rglob("*.py")), toy]:
+        name = path.relative_to(kernels) if path.is_relative_to(kernels) else path.name
+        digest.update(f"{name}\0".encode() + path.read_bytes())
+    return root / f"toy-model-{digest.hexdigest()[:16]}"
+
+
+def test_a_new_model_is_one_module_and_reaches_the_samplers(numba_test_cache):
     """``tests/toy_model.py`` counts every point twice: the same posterior as a scan with every
     point given twice, so the standard sampler must see the same log-likelihood ratios (to the
     rounding of the sums' order) and, with the same seed, give the same estimates.
 
-    It runs in a process with its own numba cache: numba's cache index pickles the record
+    It runs in a process with a numba cache of its own: numba's cache index pickles the record
     types a kernel was compiled for, and an index naming a test-only module would break every
-    later process that cannot import it.
+    later process that cannot import it. That cache is kept between runs (compiling the
+    sampler afresh takes most of a minute), under a name that changes with the kernels.
     """
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path),
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(_toy_cache(numba_test_cache)),
            "PYTHONPATH": os.pathsep.join([str(Path(__file__).parent), str(SRC)])}
     out = subprocess.run([sys.executable, "-c", _TOY_RUN], env=env, capture_output=True,
                          text=True, check=True, timeout=600)

@@ -19,7 +19,7 @@ from smcmc.kernels.measurement import pack_points
 from smcmc.kernels.mode import find_mode, predictive_moments
 from smcmc.kernels.moves import Motion
 from smcmc.kernels.proxy import GX, HYY
-from smcmc.problem import OBSERVATION
+from smcmc.tracking.problem import OBSERVATION
 
 #: Rates of the synthetic scans: 50 target points, 500 clutter points over a 40 x 40 square
 #: (``a / c = 50 / (2 pi sqrt|Sigma|) / 0.3125``: a target point well above the clutter floor).

@@ -1,5 +1,5 @@
 """The model objects: likelihood terms, their derivatives and bounds, the motion model, and
-input validation (src/smcmc/models.py and src/smcmc/kernels/likelihood.py).
+input validation (src/smcmc/models/base.py and src/smcmc/kernels/likelihood.py).
 
 The ``model`` / ``likelihood`` fixtures (conftest.py) run each test over 4 measurement
 covariances x 4 rate settings, including ``lambda_clutter = 0``.

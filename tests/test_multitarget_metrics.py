@@ -1,4 +1,4 @@
-"""Multi-target metrics (src/smcmc/multitarget_metrics.py): GOSPA and OSPA against hand values
+"""Multi-target metrics (src/smcmc/metrics/target_sets.py): GOSPA and OSPA against hand values
 and Stone Soup's reference implementations, assigned RMSE, label swaps, bad input."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 from stonesoup.metricgenerator.ospametric import GOSPAMetric, OSPAMetric
 from stonesoup.types.state import State
 
-from smcmc.multitarget_metrics import assigned_rmse, gospa, gospa_series, label_swaps, ospa
+from smcmc.metrics.target_sets import assigned_rmse, gospa, gospa_series, label_swaps, ospa
 
 
 def test_gospa_of_a_hand_case():

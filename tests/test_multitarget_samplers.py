@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.special import logsumexp
 
 import smcmc
 from smcmc.kernels.grid import UNION_CELLS, build_grid, cell_span, union_cells
@@ -15,9 +16,9 @@ from smcmc.kernels.multidelayed import multi_delayed_scan
 from smcmc.kernels.multitarget import multi_standard_scan, target_moves
 from smcmc.kernels.targets import NEGLECTED, cutoffs
 from smcmc.models import TrackingModel
-from smcmc.multitarget import MultiTargetLikelihood
-from smcmc.problem import _motion_matrices
-from smcmc.superposition import superposition_terms
+from smcmc.models.superposition import MultiTargetLikelihood
+from smcmc.models.superposition_terms import superposition_terms
+from smcmc.tracking.problem import _motion_matrices
 
 MOTION = _motion_matrices(TrackingModel(), 1.0)
 PRIOR_COV = np.diag([1.0, 1.0, 0.1, 0.1])
@@ -129,6 +130,26 @@ def test_single_target_index_keeps_the_standard_samplers_numbers():
 # Against an independent reference: importance sampling on one scan
 
 
+def _log_likelihoods(pts, pos, lik, chunk=8192):
+    """``sum_i log S_i`` of the scan ``pts`` for every draw of the targets' positions ``pos``
+    (N, K, 2): the terms of :func:`superposition_terms`, vectorised over the draws (a loop
+    over 60,000 draws of it costs a minute and a half)."""
+    k = pos.shape[1]
+    lam = np.broadcast_to(np.asarray(lik.lambda_targets, dtype=float), (k,))
+    covs = np.broadcast_to(np.asarray(lik.meas_covs, dtype=float), (k, 2, 2))
+    precs = np.linalg.inv(covs)
+    log_a = np.log(lam) - np.log(2 * np.pi) - 0.5 * np.log(np.linalg.det(covs))
+    log_c = np.log(lik.lambda_clutter / lik.clutter_area)
+    out = np.empty(pos.shape[0])
+    for lo in range(0, pos.shape[0], chunk):
+        d = pts[None, :, None, :] - pos[lo:lo + chunk, None, :, :]  # (n, M, K, 2)
+        q = np.einsum("nmka,nmka->nmk", d, np.einsum("kab,nmkb->nmka", precs, d))
+        log_u = log_a - 0.5 * q
+        both = np.concatenate([np.broadcast_to(log_c, (*log_u.shape[:2], 1)), log_u], axis=2)
+        out[lo:lo + chunk] = logsumexp(both, axis=2).sum(axis=1)
+    return out
+
+
 def _importance_reference(rng, zx, zy, lik, means, n_draws):
     """Posterior mean and sd of both targets' positions on one scan by importance sampling
     from the exact predictive ``N(A m, A P A^T + Q)`` of each target (independent)."""
@@ -143,10 +164,11 @@ def _importance_reference(rng, zx, zy, lik, means, n_draws):
     )
     pts = np.column_stack([zx, zy])
     c = lik.lambda_clutter / lik.clutter_area
-    logw = np.array([
-        superposition_terms(pts, pos[j], lik.lambda_targets, lik.meas_covs, c).terms.sum()
-        for j in range(n_draws)
-    ])
+    logw = _log_likelihoods(pts, pos, lik)
+    # The vectorised weights are those of the reference function, to the rounding of the sums.
+    some = [superposition_terms(pts, pos[j], lik.lambda_targets, lik.meas_covs, c).terms.sum()
+            for j in range(0, n_draws, n_draws // 20)]
+    np.testing.assert_allclose(logw[:: n_draws // 20], some, rtol=1e-12, atol=1e-9)
     w = np.exp(logw - logw.max())
     w /= w.sum()
     mean = np.einsum("j,jkd->kd", w, pos)
@@ -166,17 +188,25 @@ def _unguarded_delayed(prev, zx, zy, motion, chain, rec, rng):
     return multi_delayed_scan(prev, zx, zy, motion, chain, rec, 0.0, rng)
 
 
-@pytest.mark.parametrize("kernel", [multi_standard_scan, _unguarded_delayed])
-def test_overlapping_targets_agree_with_importance_sampling(kernel):
+@pytest.fixture(scope="module")
+def overlapping_case():
+    """One scan of two targets predicted 1.6 apart, its importance-sampling reference and the
+    stored particles, all from one seeded generator: shared by the kernels compared to it."""
     rng = np.random.default_rng(21)
     means = np.array([[-1.0, -1.0, 1.0, 1.0], [0.6, -1.0, 1.0, 1.0]])  # predicted 1.6 apart
     truth = np.array([[0.2, 0.1], [1.4, -0.2]])
     lik = MultiTargetLikelihood([8.0, 8.0], lambda_clutter=30.0, clutter_area=900.0)
     zx, zy = _scan(rng, truth, 8, 30, half=15.0)
-    ref_mean, ref_sd, ess = _importance_reference(rng, zx, zy, lik, means, 60_000)
-    assert ess > 500
+    ref = _importance_reference(rng, zx, zy, lik, means, 60_000)
     prev = _prev(rng, means, 20_000)
-    res = kernel(prev, zx, zy, MOTION, _chain(12_000, 1000, 2), lik.scan_record(zx, zy),
+    return zx, zy, lik, ref, prev
+
+
+@pytest.mark.parametrize("kernel", [multi_standard_scan, _unguarded_delayed])
+def test_overlapping_targets_agree_with_importance_sampling(kernel, overlapping_case):
+    zx, zy, lik, (ref_mean, ref_sd, ess), prev = overlapping_case
+    assert ess > 500
+    res = kernel(prev.copy(), zx, zy, MOTION, _chain(12_000, 1000, 2), lik.scan_record(zx, zy),
                  np.random.default_rng(4))
     pos = res.kept[:, :, :2]
     se = np.hypot(_batch_se(pos), ref_sd / np.sqrt(ess))
@@ -234,7 +264,7 @@ def test_bad_multi_target_priors_are_named():
 
 def test_surrogate_gradient_and_hessian_blocks_match_the_reference():
     # The delayed sampler's expansion (cross blocks included) against the numpy reference of
-    # smcmc.superposition, on three targets two of which share points.
+    # smcmc.models.superposition_terms, on three targets two of which share points.
     from smcmc.kernels.multidelayed import _expansion_block
     from smcmc.kernels.multitarget import scan_grid, start_cache
 

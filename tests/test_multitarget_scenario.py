@@ -1,5 +1,6 @@
 """Scenarios of several targets: configuration, simulation, presets, archives, prior tables and
-the ``simulate`` command (src/smcmc/scenario.py, presets.py, io.py, cli.py)."""
+the ``simulate`` command (src/smcmc/data/scenario.py, presets.py, io.py, and
+src/smcmc/cli/simulate.py)."""
 
 from __future__ import annotations
 
@@ -11,10 +12,10 @@ import numpy as np
 import pytest
 
 from smcmc import ScenarioConfig, cli, load_scenario, save_scenario, simulate
-from smcmc.clutter_map import ClutterMap
-from smcmc.io import MODEL_FIELDS, read_prior, read_truth, write_truth
-from smcmc.multitarget import MultiTargetLikelihood
-from smcmc.presets import PAPER_SPEED, PRESETS, preset
+from smcmc.data.io import MODEL_FIELDS, read_prior, read_truth, write_truth
+from smcmc.data.presets import PAPER_SPEED, PRESETS, preset
+from smcmc.models.clutter_map import ClutterMap
+from smcmc.models.superposition import MultiTargetLikelihood
 
 # z-scores use 4.5 sds: P(|Z| > 4.5) = 6.8e-6 per check (as in test_scenario.py).
 Z = 4.5

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from smcmc import filters
-from smcmc.benchmark import format_study_table, run_study_suite
+from smcmc.bench.suite import format_study_table, run_study_suite
+from smcmc.data.presets import preset
 from smcmc.experiments import (
     load_results,
     load_study,
@@ -28,7 +29,6 @@ from smcmc.experiments import (
 from smcmc.experiments.runner import tasks_of
 from smcmc.experiments.summary import cost_slopes, summary_table
 from smcmc.experiments.tasks import run_task
-from smcmc.presets import preset
 from test_experiments import TINY
 
 #: Hashes of the one-target studies (full and quick preset), computed before studies learnt

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import smcmc
+from smcmc.data.presets import preset
 from smcmc.kernels.grid import UNION_CELLS
 from smcmc.kernels.moves import Chain
 from smcmc.kernels.multidelayed import _expansion_block, multi_delayed_scan
@@ -31,10 +32,9 @@ from smcmc.kernels.multitarget import (
 from smcmc.kernels.proxy import residual_range
 from smcmc.kernels.subsample import UNIFORM_BLOCK
 from smcmc.models import TrackingModel
-from smcmc.multitarget import MultiTargetLikelihood
-from smcmc.presets import preset
-from smcmc.problem import _motion_matrices
-from smcmc.superposition import superposition_terms
+from smcmc.models.superposition import MultiTargetLikelihood
+from smcmc.models.superposition_terms import superposition_terms
+from smcmc.tracking.problem import _motion_matrices
 
 MOTION = _motion_matrices(TrackingModel(), 1.0)
 PRIOR_COV = np.diag([1.0, 1.0, 0.1, 0.1])

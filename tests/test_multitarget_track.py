@@ -1,7 +1,7 @@
-"""``track`` with ``K`` targets: the result's layout and metrics (src/smcmc/result.py), the
+"""``track`` with ``K`` targets: the result's layout and metrics (src/smcmc/tracking/result.py), the
 per-target posterior against Kalman filters, the one-target result unchanged, GOSPA and label
-swaps, input checks (src/smcmc/tracking.py), and the figure and command-line output
-(src/smcmc/plotting.py, src/smcmc/cli.py)."""
+swaps, input checks (src/smcmc/tracking/batch.py), and the figure and command-line output
+(src/smcmc/figures/plotting.py, src/smcmc/cli/track.py)."""
 
 from __future__ import annotations
 
@@ -13,13 +13,14 @@ import numpy as np
 import pytest
 
 import smcmc
-from smcmc import cli, plotting
+from smcmc.cli import track as track_command
+from smcmc.figures import plotting
 from smcmc.kalman import kalman_scan
 from smcmc.metrics import assigned_position_rmse, position_rmse
 from smcmc.models import ConstantVelocity, PoissonClutterLikelihood, TrackingModel
-from smcmc.multitarget import MultiTargetLikelihood
-from smcmc.result import GOSPA_CUTOFF_SDS
-from smcmc.tracking import MULTI_TARGET_METHODS
+from smcmc.models.superposition import MultiTargetLikelihood
+from smcmc.tracking.batch import MULTI_TARGET_METHODS
+from smcmc.tracking.result import GOSPA_CUTOFF_SDS
 
 SIDE = 200.0  # the clutter square's side
 PRIOR_COV = np.diag([1.0, 1.0, 0.25, 0.25])
@@ -205,7 +206,7 @@ def test_k_targets_are_tracked_and_summarised(cluttered):
     assert s["gospa"]["distance"] < 1.0
     assert len(s["assigned_rmse"]) == k and max(s["assigned_rmse"]) < 0.5
     assert s["rmse"] == pytest.approx(float(np.mean(res.rmse)), rel=1e-12)
-    json.dumps(smcmc.result.to_jsonable(s, strict=True))  # JSON-ready
+    json.dumps(smcmc.tracking.result.to_jsonable(s, strict=True))  # JSON-ready
 
 
 def test_rmse_is_after_the_optimal_assignment_per_scan(cluttered):
@@ -391,11 +392,11 @@ def test_figure_of_k_targets(anisotropic, tmp_path):
 
 
 def test_cli_output_of_k_targets(anisotropic):
-    summary = json.loads(cli._track_json([anisotropic], compare=False))
+    summary = json.loads(track_command._track_json([anisotropic], compare=False))
     assert summary["n_targets"] == 2 and summary["gospa"]["c"] == 10.0
     assert summary["label_swaps"] == anisotropic.label_swaps
-    text = cli._track_text([anisotropic], ratios=False)
+    text = track_command._track_text([anisotropic], ratios=False)
     assert "targets (standard): K = 2, mean GOSPA" in text
     assert "label swaps" in text
     blind = dataclasses.replace(anisotropic, truth=None, rmse=None)
-    assert "no truth, no GOSPA" in cli._track_text([blind], ratios=False)
+    assert "no truth, no GOSPA" in track_command._track_text([blind], ratios=False)

@@ -19,11 +19,11 @@ import pytest
 
 import smcmc
 from smcmc import filters
+from smcmc.data.presets import preset
+from smcmc.data.scenario import Scenario, ScenarioConfig, simulate
 from smcmc.models import TrackingModel
-from smcmc.multitarget import MultiTargetLikelihood
-from smcmc.presets import preset
-from smcmc.result import to_jsonable
-from smcmc.scenario import Scenario, ScenarioConfig, simulate
+from smcmc.models.superposition import MultiTargetLikelihood
+from smcmc.tracking.result import to_jsonable
 
 RUN = {"seed": 1, "n_iter": 60, "n_burn": 20}
 

@@ -12,10 +12,12 @@ import pytest
 
 import smcmc
 from smcmc import cli, filters
-from smcmc.benchmark import BenchConfig, check_options
+from smcmc.bench.suite import BenchConfig, check_options
+from smcmc.cli import track as track_command
 from smcmc.experiments import study
 from smcmc.filters import registry
 from smcmc.options import Option, resolve
+from smcmc.tracking import inputs
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -56,7 +58,7 @@ def test_every_declared_option_reaches_every_consumer(method, opt):
     track_parser = parser._subparsers._group_actions[0].choices["track"]
     flags = {s for a in track_parser._actions for s in a.option_strings}
     assert opt.cli_flag in flags
-    assert (opt.name, opt.name) in cli.METHOD_OPTIONS[method]
+    assert (opt.name, opt.name) in inputs.METHOD_OPTIONS[method]
     # The study schema: its kind, and the option among the method's.
     assert study._OPTION_KINDS[opt.name] == opt.study_kind
     assert opt.name in study.METHOD_OPTIONS[method]
@@ -144,6 +146,6 @@ def test_one_warm_up_is_shared():
     from smcmc.experiments import tasks
 
     assert tasks.warm_up is filters.warm_up
-    assert cli.warm_up is filters.warm_up
+    assert track_command.warm_up is filters.warm_up
     filters.warm_up("kalman")  # nothing compiled: returns at once
     filters.warm_up("particles")  # a peer, not a method: skipped

@@ -1,6 +1,6 @@
-"""``smcmc.peers``: the bootstrap filter of Chopin's ``particles`` library on our model agrees
+"""``smcmc.bench.peers``: the bootstrap filter of Chopin's ``particles`` library on our model agrees
 with the exact Kalman filter and with our own bootstrap filter, is reproducible without touching
-numpy's global generator, and validates its input (src/smcmc/peers.py)."""
+numpy's global generator, and validates its input (src/smcmc/bench/peers.py)."""
 
 from __future__ import annotations
 
@@ -12,15 +12,16 @@ import pytest
 
 pytest.importorskip("particles")
 
-from smcmc import Scenario, ScenarioConfig, peers, simulate, track
-from smcmc.filters import make_problem
-from smcmc.metrics import position_rmse
-from smcmc.peers import (
+from smcmc import Scenario, ScenarioConfig, simulate, track
+from smcmc.bench import peers
+from smcmc.bench.peers import (
     PeerResult,
     legacy_global_seed,
     particles_bootstrap,
     scan_log_likelihood,
 )
+from smcmc.filters import make_problem
+from smcmc.metrics import position_rmse
 
 # ---------------------------------------------------------------------------------------------
 # Tolerances. A particle estimate of a posterior mean has standard error about sd / sqrt(n_e),

@@ -1,4 +1,4 @@
-"""Scenario configuration and simulation (src/smcmc/scenario.py)."""
+"""Scenario configuration and simulation (src/smcmc/data/scenario.py)."""
 
 from __future__ import annotations
 

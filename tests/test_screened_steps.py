@@ -19,7 +19,7 @@ from smcmc.kernels.subsample import (
     subsample_work,
 )
 from smcmc.models import TrackingModel
-from smcmc.problem import OBSERVATION
+from smcmc.tracking.problem import OBSERVATION
 
 
 @pytest.fixture(scope="module")

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import smcmc
-from smcmc.clutter_map import ClutterMap, MappedClutterLikelihood
+from smcmc.data.presets import preset
 from smcmc.models import TrackingModel
-from smcmc.presets import preset
+from smcmc.models.clutter_map import ClutterMap, MappedClutterLikelihood
 
 N_ITER, N_BURN = 80, 20
 
@@ -198,8 +198,8 @@ def test_a_restored_tracker_goes_on_bit_for_bit(one, tmp_path, method, opts):
     back = smcmc.Tracker.load(path)
     assert back.scans_done == 3 and back.time == TIMES[2] and back.meta == {"where": [1, 2]}
     assert back.method == method and back.n_iter == N_ITER and back.n_burn == N_BURN
-    assert json.dumps(smcmc.result.to_jsonable(back.options)) == json.dumps(
-        smcmc.result.to_jsonable(tr.options))
+    assert json.dumps(smcmc.tracking.result.to_jsonable(back.options)) == json.dumps(
+        smcmc.tracking.result.to_jsonable(tr.options))
     if tr.particles is not None:
         assert np.array_equal(back.particles, tr.particles)
     rest = _feed(back, one.scans[3:], TIMES[3:])

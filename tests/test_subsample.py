@@ -237,16 +237,14 @@ def test_accounting(defaults):
         assert key in r.diagnostics
 
 
-def test_rmse_matches_standard_over_ten_seeds():
+def test_rmse_matches_standard_over_ten_seeds(ten_seed_scenarios, ten_seed_standard_rmse):
     """At the paper's defaults the subsampled filter is as accurate as the standard one."""
-    sub, std, d = [], [], []
-    for seed in range(10):
-        sc = smcmc.simulate(smcmc.ScenarioConfig(), seed=100 + seed)
+    sub, d = [], []
+    for seed, sc in enumerate(ten_seed_scenarios):
         r_sub = smcmc.track(sc, method="subsampled", seed=seed, **PAPER)
-        r_std = smcmc.track(sc, method="standard", seed=seed)
         sub.append(r_sub.mean_rmse)
-        std.append(r_std.mean_rmse)
         d.append(r_sub.subsample_fraction)
+    std = ten_seed_standard_rmse  # seed s: scenario seed 100 + s, the same sampler seed
     # The acceptance figure: mean RMSE within 10% of the standard filter's on the same scenarios.
     # Paired over 10 other seeds, benchmarks/bench_subsampled.py measured a ratio of 1.0006
     # (standard errors of either mean RMSE about 4% of it), so 10% is > 2 se of slack.

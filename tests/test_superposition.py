@@ -1,6 +1,6 @@
-"""The superposition likelihood of several targets (src/smcmc/superposition.py): terms and
-derivatives against the one-target model and finite differences, cross blocks, and the bounds
-of a one-target move."""
+"""The superposition likelihood of several targets (src/smcmc/models/superposition_terms.py):
+terms and derivatives against the one-target model and finite differences, cross blocks, and the
+bounds of a one-target move."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 from smcmc.kernels import terms as kterms
 from smcmc.kernels.clutter_map import MappedClutter, log_of_each
 from smcmc.models import PoissonClutterLikelihood, TrackingModel
-from smcmc.superposition import one_target_bounds, superposition_terms
+from smcmc.models.superposition_terms import one_target_bounds, superposition_terms
 
 COVS = np.array([[[1.0, 0.3], [0.3, 0.6]], [[0.5, 0.0], [0.0, 2.0]], [[1.5, -0.4], [-0.4, 0.8]]])
 LAMS = np.array([40.0, 15.0, 80.0])
