@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from smcmc.kernels import proxy as kp
+from smcmc.kernels import measurement
 
 
 def directions(n: int) -> np.ndarray:
@@ -19,10 +19,16 @@ def cubic(tensors: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 
 def point_bounds_within_the_ball(model, rec, pts, z, e, radius: float, lam_max: float):
-    """The per-point bounds ``T_i`` of :func:`smcmc.kernels.proxy.point_bounds` at ``e``, after
-    asserting that they cover the third derivatives at 25 seeded positions inside the ball."""
-    tb = np.empty(len(z))
-    kp.point_bounds(rec, pts, e[0], e[1], lam_max, radius, tb)
+    """The per-point bounds ``T_i`` of the model's ``point_bound`` (:mod:`smcmc.kernels.
+    measurement`) valid within ``radius`` of ``e``, after asserting that they cover the third
+    derivatives at 25 seeded positions inside the ball. The whitened distance ``d_i`` of ``e``
+    and the ball's whitened radius ``radius sqrt(lam_max)`` are what the fast sampler's strata
+    give it."""
+    p00, p01, p11 = measurement.precision(rec)
+    rho, scale = radius * np.sqrt(lam_max), lam_max**1.5
+    dx, dy = z[:, 0] - e[0], z[:, 1] - e[1]
+    d = np.sqrt(p00 * dx * dx + 2.0 * p01 * dx * dy + p11 * dy * dy)
+    tb = np.array([measurement.point_bound(rec, pts[i], d[i], rho, scale) for i in range(len(z))])
     rng = np.random.default_rng(2)
     u = directions(60)
     for _ in range(25):

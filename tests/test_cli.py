@@ -201,7 +201,7 @@ def test_method_options_go_only_to_their_method(capsys):
 @pytest.mark.parametrize(
     ("method", "flag"),
     [("bootstrap", ["--proposal-var", "0.02"]), ("standard", ["--n-particles", "40"]),
-     ("standard", ["--order", "2"]), ("delayed", ["--no-strata"])],
+     ("standard", ["--no-strata"]), ("delayed", ["--no-strata"])],
 )
 def test_an_option_no_method_takes_is_an_error(capsys, method, flag):
     assert run(["track", *SCENARIO, *ITERS, "--method", method, *flag]) == 2

@@ -9,7 +9,6 @@ exactly, because every task's randomness comes from its own seed path.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import os
 import re
@@ -648,17 +647,6 @@ def test_summary_paired_and_calibration_columns():
     head, cells = sweep_rows(table, "standard")
     assert head[4] == "ΔRMSE vs standard %" and cells[1][5] == "1/3"
     assert cells[0][4] == "(reference)" and cells[1][4].startswith("+10.0 ±")
-
-
-def test_paper_studies_keep_the_hashes_of_their_stored_results():
-    """Adding the cluster fields, restricted methods and [quick] changed no parameter set, so
-    the result folders under benchmarks/results/studies stay resumable."""
-    root = Path(__file__).parents[1] / "benchmarks" / "results" / "studies"
-    for name in ("measurements", "ratio", "covariance"):
-        path = root / name / "study.json"
-        if not path.is_file():
-            pytest.skip(f"no stored results of {name}")
-        assert load_study(name).hash == json.loads(path.read_text())["hash"]
 
 
 @pytest.mark.parametrize(

@@ -8,7 +8,6 @@ import pytest
 import smcmc
 from derivative_checks import cubic, directions, point_bounds_within_the_ball
 from smcmc.kernels import proxy as kp
-from smcmc.kernels.likelihood import PACKED_WIDTH
 from smcmc.kernels.measurement import pack_points
 from smcmc.kernels.subsample import look_delta, look_schedule
 from smcmc.models import PoissonClutterLikelihood, TrackingModel
@@ -124,7 +123,7 @@ def test_proxy_sum_is_the_sum_of_the_taylor_differences(scene, order):
         quad = np.einsum("a,iab,b->i", k, hess, k) - np.einsum("a,iab,b->i", h, hess, h)
         want = want + 0.5 * quad
     np.testing.assert_allclose(pts[:, 2:7] @ coef, want, rtol=1e-9, atol=1e-12)
-    assert kp.proxy_sum(sums, coef) == pytest.approx(want.sum(), rel=1e-9, abs=1e-9)
+    assert sums @ coef == pytest.approx(want.sum(), rel=1e-9, abs=1e-9)
 
 
 @pytest.mark.parametrize("order", [1, 2])
@@ -144,53 +143,6 @@ def test_residual_range_covers_every_residual(scene, order):
             rng_bound = kp.residual_range(order, bound, x[0], x[1], xs[0], xs[1], e[0], e[1])
             assert r.max() - r.min() <= rng_bound
             assert 2 * np.abs(r).max() <= rng_bound
-
-
-def test_strata_bound_the_residuals_of_the_sampled_stratum(scene):
-    z, model = scene
-    meas = model.measurement
-    e = np.array([0.03, -0.02])
-    pts, _ = _expanded(z, meas, e)
-    cache_gen = np.arange(len(z))
-    tb = np.empty(len(z))
-    lam_max = float(np.linalg.eigvalsh(meas.precision)[-1])
-    ball = 0.2
-    kp.point_bounds(meas.kernel_record, pts, e[0], e[1], lam_max, ball, tb)
-    n_exact, rest_bound = kp.split_exact(pts, cache_gen, tb, meas.third_derivative_bound, 300.0)
-    assert 0 < n_exact < 100 and rest_bound < meas.third_derivative_bound / 4
-    zz = pts[:, :2]
-    rng = np.random.default_rng(5)
-    for _ in range(40):
-        x, xs = (e + ball * rng.uniform(-0.7, 0.7, 2) for _ in range(2))
-        coef = np.empty(5)
-        kp.move_coefficients(2, x[0], x[1], xs[0], xs[1], e[0], e[1], coef)
-        r = model.log_terms(zz, xs) - model.log_terms(zz, x) - pts[:, 2:7] @ coef
-        b = kp.residual_range(2, rest_bound, x[0], x[1], xs[0], xs[1], e[0], e[1])
-        assert 2 * np.abs(r[n_exact:]).max() <= b
-
-
-def test_split_exact_moves_whole_rows_and_reports_the_rest_bound():
-    rng = np.random.default_rng(6)
-    m = 1000
-    pts = rng.normal(size=(m, PACKED_WIDTH))
-    pts[:, 0] = np.arange(m)  # row identity
-    before = pts.copy()
-    cache_gen = np.arange(m) * 10
-    tb = 10.0 ** rng.uniform(-8, 1, m)
-    tb0 = tb.copy()
-    # 1 point in 9 has T_i >= 1 = the bound: an exact stratum pays only for a budget of more
-    # than twice their number.
-    n, rest = kp.split_exact(pts, cache_gen, tb, 1.0, 5000.0)
-    ids = pts[:, 0].astype(int)
-    np.testing.assert_array_equal(np.sort(ids), np.arange(m))
-    np.testing.assert_array_equal(pts, before[ids])  # rows moved whole
-    np.testing.assert_array_equal(cache_gen, ids * 10)  # with their cache stamps
-    np.testing.assert_array_equal(tb, tb0[ids])
-    clipped = np.minimum(tb, 1.0)
-    assert n > 0 and clipped[:n].min() > clipped[n:].max()
-    assert rest == clipped[n:].max()
-    # A free global bound (no draws to save) keeps every point in the sampled stratum.
-    assert kp.split_exact(pts, cache_gen, tb, 1.0, 0.0) == (0, 1.0)
 
 
 def test_look_schedule_is_the_papers_batch_growth():
@@ -217,7 +169,6 @@ DELAYED = ("delayed", {})
         ({"lambda_target": 100.0, "lambda_clutter": 400.0}, {"delta": 0.05}),
         ({"meas_cov": 0.25 * np.eye(2)}, {"gamma": 1.5, "first_batch": 4}),
         ({}, {"strata": False}),
-        ({}, {"delayed": False}),
     ],
 )
 def test_audit_disagreement_is_at_most_delta(config, options):
@@ -231,42 +182,28 @@ def test_audit_disagreement_is_at_most_delta(config, options):
     assert r.subsample_fraction < 0.5
 
 
-def test_caching_changes_no_decision():
-    sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=6), seed=5)
-    short = {"n_iter": 200, "n_burn": 50}
-    a = smcmc.track(sc, method="subsampled", seed=4, cache=True, **short)
-    b = smcmc.track(sc, method="subsampled", seed=4, cache=False, **short)
-    np.testing.assert_array_equal(a.particles, b.particles)
-    np.testing.assert_array_equal(a.diagnostics["sample_sizes"], b.diagnostics["sample_sizes"])
-    assert a.likelihood_evaluations < b.likelihood_evaluations
-    c = smcmc.track(sc, method="subsampled", seed=4, audit=True, **short)
-    np.testing.assert_array_equal(a.particles, c.particles)
-
-
 def test_accounting():
     sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=4), seed=6)
-    r = smcmc.track(sc, method="subsampled", seed=2, n_iter=100, n_burn=20)
-    d = r.diagnostics
-    sizes = d["sample_sizes"]
+    n_iter = 100
+    fast = smcmc.track(sc, method="subsampled", seed=2, n_iter=n_iter, n_burn=20)
+    full = smcmc.track(sc, method="delayed", seed=2, n_iter=n_iter, n_burn=20)
     m = sc.n_points
-    assert np.all(sizes >= 0) and np.all(sizes <= m[:, None, None])
-    # Screened-out proposals read no point; each drawn point costs one or two terms.
-    assert 0 < sizes.sum() <= r.likelihood_evaluations - d["expansion_evaluations"]
-    assert r.likelihood_evaluations - d["expansion_evaluations"] <= 2 * sizes.sum()
-    assert d["expansions"] >= sc.n_steps
-    assert d["expansion_evaluations"] >= d["expansions"] * m.min()
-    # The chain starts at the mode, so joint draws from the broad predictive rarely pass.
-    assert 0 <= d["screen_pass"]["joint"] < d["screen_pass"]["refine"] < 1
-    full = smcmc.track(sc, method="delayed", seed=2, n_iter=100, n_burn=20)
-    dd = full.diagnostics
-    passes = round((dd["screen_pass"]["joint"] + dd["screen_pass"]["refine"]) * 100 * sc.n_steps)
-    # Exact delayed acceptance: M terms per passing proposal, plus the chain's start. Passes
-    # are reported over all scans, not per scan, so the check uses their mean times sum M_k;
-    # the error is their covariance across scans, bounded by the spread of M_k (Poisson, about
-    # 2 % at 2500 points), well inside 5 %.
-    assert full.likelihood_evaluations - dd["expansion_evaluations"] == pytest.approx(
-        (passes / sc.n_steps + 1) * m.sum(), rel=0.05
-    )
+    for r in (fast, full):
+        d = r.diagnostics
+        # The chain starts at the mode, so most refinements pass the screen, not all.
+        assert 0.0 < d["screen_pass_fraction"] < 1.0
+        assert 0.0 < d["stage2_acceptance"] <= 1.0
+        assert d["guard"]["target_scans"] == sc.n_steps
+        # Every scan builds its cache on all points, so at least M_k terms a scan.
+        assert r.likelihood_evaluations >= m.sum()
+    # Exact delayed acceptance pays the indexed ratio (the target's points and the clutter
+    # near it: a small fraction of M) for every move that passes; the fast sampler subsamples
+    # most of those, and costs less.
+    assert 0.0 < fast.subsample_fraction < full.subsample_fraction < 0.5
+    assert fast.likelihood_evaluations < full.likelihood_evaluations
+    d = fast.diagnostics
+    assert 0.0 < d["subsampled_fraction"] <= 1.0 and d["mean_drawn"] > 0
+    assert d["mean_exact_stratum"] + d["mean_sampled_population"] <= m.max()
 
 
 @pytest.mark.parametrize(("method", "options"), [FAST, DELAYED])
@@ -310,8 +247,10 @@ def one_scan():
 def _chains(problem, prev, kernel, zshift=0.0, n_chains=6, n_iter=3000, n_burn=500):
     """Posterior mean and sd of the position from independent chains on scan 1."""
     from smcmc.kernels.moves import Chain, default_moves
-    from smcmc.kernels.screened import ScreenConfig, screened_scan
+    from smcmc.kernels.multidelayed import multi_delayed_scan
+    from smcmc.kernels.multisubsampled import SubConfig, multi_subsampled_scan
     from smcmc.kernels.smcmc import standard_scan
+    from smcmc.models.superposition import targets_record
     from smcmc.tracking.problem import target_blocks
 
     meas = problem.model.measurement
@@ -319,21 +258,18 @@ def _chains(problem, prev, kernel, zshift=0.0, n_chains=6, n_iter=3000, n_burn=5
     chain = Chain(n_iter, n_burn, np.linalg.cholesky(0.01 * np.eye(4)), default_moves(1))
     prev = target_blocks(prev)
     zx, zy = problem.zx[1] + zshift, problem.zy[1]
+    rec = targets_record(meas, zx, zy, True)
+    cfg = SubConfig(delta=0.1, gamma=1.2, p=2.0, first_batch=1, strata=True, audit=False,
+                    guard=0.5)
     means, sds = [], []
     for c in range(n_chains):
         rng = np.random.default_rng(100 + c)
         if kernel == "standard":
             kept = standard_scan(prev, zx, zy, motion, chain, meas.kernel_record, rng).kept
+        elif kernel == "delayed":
+            kept = multi_delayed_scan(prev, zx, zy, motion, chain, rec, 0.5, rng).kept
         else:
-            cfg = ScreenConfig(
-                order=2, delayed=True, subsample=kernel == "fast", delta=0.1, gamma=1.2, p=2.0,
-                first_batch=1, newton=3, kappa=16.0, rho=2.0, settle=False, strata=True,
-                cache=True, audit=False, guard=0.5,
-            )
-            kept = screened_scan(
-                prev, zx, zy, motion, chain, meas.kernel_record, meas.third_derivative_bound,
-                cfg, rng,
-            ).kept
+            kept = multi_subsampled_scan(prev, zx, zy, motion, chain, rec, cfg, rng).kept
         means.append(kept[:, 0, :2].mean(axis=0))
         sds.append(kept[:, 0, :2].std(axis=0))
     return np.array(means), np.array(sds)
@@ -383,20 +319,13 @@ def test_tiny_and_empty_scans_run(method, options, sizes):
     ("method", "name", "value"),
     [
         ("subsampled", "variant", "quick"),
-        ("subsampled", "order", 3),
-        ("subsampled", "order", True),
         ("subsampled", "first_batch", 0),
-        ("subsampled", "newton", -1),
-        ("subsampled", "kappa", -1.0),
-        ("subsampled", "rho", float("nan")),
-        ("subsampled", "settle", "yes"),
         ("subsampled", "strata", 1),
-        ("subsampled", "delayed", None),
         ("subsampled", "guard", 1.5),
         ("delayed", "guard", -0.1),
         ("subsampled", "bound", "taylor"),  # an option of variant="paper" only
+        ("subsampled", "cache", False),  # the paper's only: the fast variant always caches
         ("delayed", "delta", 0.1),  # exact: no error probability to set
-        ("delayed", "order", 0),
     ],
 )
 def test_bad_options_name_the_parameter(method, name, value):
@@ -407,8 +336,21 @@ def test_bad_options_name_the_parameter(method, name, value):
 
 def test_paper_variant_refuses_the_fast_options():
     sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=1), seed=0)
-    with pytest.raises(ValueError, match=r"order.*variant='paper'"):
-        smcmc.track(sc, method="subsampled", variant="paper", order=2)
+    with pytest.raises(ValueError, match=r"strata.*variant='paper'"):
+        smcmc.track(sc, method="subsampled", variant="paper", strata=True)
+
+
+@pytest.mark.parametrize(
+    ("method", "name", "value"),
+    [("subsampled", "order", 1), ("delayed", "newton", 0), ("subsampled", "kappa", 0.0),
+     ("delayed", "rho", 2.0), ("subsampled", "settle", True), ("subsampled", "delayed", False)],
+)
+def test_retired_options_are_refused_with_the_reason(method, name, value):
+    """The options of the one-target screened kernel (0.1) are refused by name, with why they
+    went, default values included: they would be ignored."""
+    sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=1), seed=0)
+    with pytest.raises(ValueError, match=rf"^option {name} was retired in 0\.2\.0: "):
+        smcmc.track(sc, method=method, n_iter=10, n_burn=2, **{name: value})
 
 
 def _two_clusters(separation: float = 5.0, n_each: int = 40, seed: int = 3):
@@ -438,8 +380,10 @@ def test_guard_keeps_both_modes_of_a_bimodal_scan(method, options):
     off = smcmc.track(**data, method=method, seed=0, n_iter=4000, n_burn=500, guard=0.0,
                       **options)
     right = [float(np.mean(r.particles[0][:, 0] > 0.0)) for r in (ref, on, off)]
-    assert on.diagnostics["guard"]["bimodal_scans"] == 1
-    assert off.diagnostics["guard"]["screen_off_fraction"] == 0.0
+    assert on.diagnostics["guard"]["bimodal"] == 1
+    assert off.diagnostics["guard"] == {
+        "bimodal": 0, "few_target_points": 0, "second_stage_acceptance": 0, "target_scans": 1,
+    }
     # The standard chain crosses between the modes through its joint draws and puts 0.80 of
     # its samples on the right (the draw of the points favours that side), the guarded one 0.89:
     # 0.2 of slack covers the error of chains that cross only a few dozen times.
@@ -453,12 +397,12 @@ def test_guard_switches_the_screen_off_for_few_target_points():
     sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=3, lambda_target=4.0), seed=5)
     r = smcmc.track(sc, method="subsampled", seed=0)
     g = r.diagnostics["guard"]
-    assert g["few_points_scans"] + g["bimodal_scans"] == 3
-    # Exact MH from then on: every later move reads every point, no subsampled decision.
-    assert r.subsample_fraction > 0.9
+    assert g["few_target_points"] + g["bimodal"] == 3
+    # Exact MH from then on: no subsampled decision.
+    assert r.diagnostics["subsampled_fraction"] == 0.0
     paper = smcmc.simulate(smcmc.ScenarioConfig(n_steps=3), seed=5)
-    assert smcmc.track(paper, method="subsampled", seed=0).diagnostics["guard"][
-        "screen_off_fraction"] == 0.0
+    g = smcmc.track(paper, method="subsampled", seed=0).diagnostics["guard"]
+    assert g["bimodal"] + g["few_target_points"] + g["second_stage_acceptance"] == 0
 
 
 def test_start_at_draws_the_velocity_given_the_position():

@@ -16,7 +16,7 @@ import pytest
 
 from smcmc import ConstantVelocity, PoissonClutterLikelihood, TrackingModel
 from smcmc.kernels.measurement import pack_points
-from smcmc.kernels.mode import find_mode, predictive_moments
+from smcmc.kernels.mode import find_mode
 from smcmc.kernels.moves import Motion
 from smcmc.kernels.proxy import GX, HYY
 from smcmc.tracking.problem import OBSERVATION
@@ -267,19 +267,25 @@ def test_an_empty_scan_returns_the_predicted_mean():
 
 
 def test_predictive_moments_match_numpy():
+    """The screened samplers' predictive of a target's position
+    (:func:`smcmc.kernels.multidelayed._predictive`: its mean and precision)."""
+    from smcmc.kernels.multidelayed import _predictive
+
     rng = np.random.default_rng(5)
     motion = ConstantVelocity(dt=1.5, sigma_x=0.7)
     a, q = motion.transition_matrix(), motion.noise_covariance()
     prev = rng.multivariate_normal([1.0, -2.0, 0.5, 1.0], np.diag([1.0, 2.0, 0.1, 0.3]), 400)
-    out = np.empty(5)
     interval = Motion(a, np.linalg.cholesky(q), np.linalg.inv(q), OBSERVATION)
-    predictive_moments(prev[:, None, :], interval, 0, out)
+    m0, m1, v00, v01, v11 = _predictive(prev[:, None, :], interval, 0)
+    c = np.linalg.inv([[v00, v01], [v01, v11]])
+    out = np.array([m0, m1, c[0, 0], c[0, 1], c[1, 1]])
     # The moments of A x + v, v ~ N(0, Q) independent of the particles: mean A xbar, covariance
     # A S A^T + Q with S the particles' sample covariance (ddof 1). Rounding only: 1e-12.
     pushed = prev @ a.T
     cov = np.cov(pushed[:, :2], rowvar=False) + q[:2, :2]
     np.testing.assert_allclose(out[:2], pushed[:, :2].mean(axis=0), rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(out[2:], [cov[0, 0], cov[0, 1], cov[1, 1]], rtol=1e-12)
+    # (The covariance through its precision and back: 1e-10.)
+    np.testing.assert_allclose(out[2:], [cov[0, 0], cov[0, 1], cov[1, 1]], rtol=1e-10)
     # And by simulation, 200 noise draws per particle: the draws' mean differs from A xbar by
     # the mean of 80,000 noise draws (5 of its standard errors). Their covariance differs from
     # A S A^T + Q by the noise's sample covariance and its sample cross-covariance with the 400

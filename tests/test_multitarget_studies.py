@@ -31,24 +31,26 @@ from smcmc.experiments.summary import cost_slopes, summary_table
 from smcmc.experiments.tasks import run_task
 from test_experiments import TINY
 
-#: Hashes of the one-target studies (full and quick preset), computed before studies learnt
-#: several targets: their result folders must stay resumable.
+#: Hashes of the one-target studies (full and quick preset): no change of the code may alter a
+#: parameter set unnoticed, since a result folder resumes only under its own hash. Last changed
+#: in 0.2.0, when the fast variant stopped taking ``cache`` (the study's shared ``cache = true``
+#: reaches the paper's variant only) and its kernel changed, so that 0.1's folders are refused.
 ONE_TARGET_HASHES = {
     "covariance": (
-        "95b5cbc72eefaeff6acd536761d19a07176dfe9e24ff734f44e48b18adb4a996",
-        "fe28312dce43cf1123bee6da609c5122b30804f3d6a0ac1ad72a89a450fa9d66",
+        "90209e40ffce20d2def4af8dc647eef2b53b8400accca1f49dd8e0ac0dac8115",
+        "b7cd8dee2a79157906c21b257b098790e6f666244b417ddd5a95c0f0b8749542",
     ),
     "measurements": (
-        "73c1c51a4528b79c2aa9b5780837cf2cd7eed27cfcef23d7164e92a1de9eb7f4",
-        "94bcb4d67110fd07fc4828646d6a1ef27afcc0dc0cc97f64919dd9de986b6f76",
+        "f49f02f2237b26a8bb02675e8abf72798b5bbee01145ac1a4f56b3be6cf687ef",
+        "a0ff6e0f565648e6eb8cbaf8f173b1154205955aaa625e632452e7fe625c7f64",
     ),
     "ratio": (
-        "4061d5a4fc7a071dde92a4b8a431eabe10720bb4d0f8629f7e09c4373e17ee80",
-        "61d2ed4b8706006dbcde975445fa0cd254ed37b6276f4972d0e0e84a1e03bd08",
+        "ec0862985622fa1e2fcf08df257c2220124c1997e400f5ee5557ef9ed0b9c2c6",
+        "fccbf2a12e4e68d0786551f432fe0be187e7b38308e24bd85dbe0a7cc2861c52",
     ),
     "regimes": (
-        "dd1b3043c32b7ac00d4dca552c818ccddf3bf8a36bbdb868c51b97f8ac4bdaf8",
-        "67d4ee8ce7d4487d72fd3d9f3a0ab6fcaace71be137ade91172c9db5242ab2b3",
+        "40fb3408576264ce64f32e0e271298eb17550f468c0ed299430fc931187d7924",
+        "7e82fdb4d1e09b5621447b969a43fc2184446ceb359e04f8b631bf341c722fa0",
     ),
 }
 

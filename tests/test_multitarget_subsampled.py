@@ -343,7 +343,8 @@ def test_track_runs_the_fast_sampler_for_several_targets():
 
 @pytest.mark.parametrize(
     "options, words",
-    [({"variant": "paper"}, "variant"), ({"order": 1}, "order"), ({"delayed": False}, "delayed")],
+    [({"variant": "paper"}, "variant"), ({"order": 1}, "order"), ({"delayed": False}, "delayed"),
+     ({"cache": False}, "cache")],
 )
 def test_fast_options_it_cannot_honour_are_refused(options, words):
     sc = smcmc.simulate(preset("swarm", n_targets=2, n_steps=2, lambda_target=50.0,

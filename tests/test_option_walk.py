@@ -3,9 +3,9 @@
 The walk gives each option a value other than its default, on three small problems: a one-target
 model, a K-target model with K = 1 and one with K = 3. The option must then either change the
 run (its estimates, samples, counts or diagnostics) or be refused with a ``ValueError`` that
-names it. The values are chosen so that the option bites on a short run: a guard of 1 switches
-the screen off at once, a kappa of 0.05 re-expands after a twentieth of the points. The context
-of a value (other options, a longer run) is given to both runs compared.
+names it. The values are chosen so that the option bites on a short run (a guard of 0 keeps the
+screen on where the default switches it off). The context of a value (other options, a longer
+run) is given to both runs compared.
 """
 
 from __future__ import annotations
@@ -40,13 +40,8 @@ ALTERNATIVE: dict[str, tuple[object, dict]] = {
     "bound": ("data-free", {"variant": "paper"}),
     "cache": (False, {}),
     "audit": (True, {}),
-    "order": (1, {}),
-    "delayed": (False, {}),
     "first_batch": (5, {}),
     "newton": (0, {}),
-    "kappa": (0.05, {"rho": 0.0}),
-    "rho": (0.0, {"kappa": 0.05}),
-    "settle": (True, {}),
     "strata": (False, {}),
     # With 5 target points a scan, below the guard's GUARD_MIN_TARGET = 10, the default guard
     # switches the screen off and guard=0 keeps it on (at 30 points the surrogate is so good
@@ -168,11 +163,10 @@ def test_the_walk_sees_an_ignored_value(problems, problem):
 @pytest.mark.parametrize(
     ("method", "options", "problem", "words"),
     [
-        ("delayed", {"order": 1}, "K=3", "one-target kernels"),
-        ("delayed", {"newton": 0}, "K=1", "one-target kernels"),
-        ("subsampled", {"cache": False}, "K=3", "one-target kernels"),
-        ("subsampled", {"settle": True}, "K=3", "one-target kernels"),
-        ("delayed", {"index": False}, "one-target", "K-target kernels"),
+        ("delayed", {"order": 1}, "K=3", "retired"),
+        ("delayed", {"newton": 0}, "K=1", "retired"),
+        ("subsampled", {"cache": False}, "one-target", "variant='fast'"),
+        ("subsampled", {"settle": True}, "one-target", "retired"),
         ("standard", {"moves": "joint"}, "one-target", "several targets"),
         ("subsampled", {"moves": "joint"}, "K=1", "several targets"),
     ],
@@ -185,11 +179,15 @@ def test_refusals_say_where_the_option_acts(problems, method, options, problem, 
 
 def test_the_default_given_outside_its_scope_is_accepted(problems):
     """The value the kernels use anyway is no conflict: a study can pass it to every cell."""
-    smcmc.track(problems["K=3"], method="delayed", **RUN, order=2, newton=20, settle=False)
     smcmc.track(problems["one-target"], method="subsampled", **RUN, moves="per-target")
+    smcmc.track(problems["K=1"], method="delayed", **RUN, moves="per-target")
 
 
 def test_the_tracker_refuses_as_track_does(problems):
     sc = problems["K=3"]
     with pytest.raises(ValueError, match="newton"):
         smcmc.Tracker(sc.model, sc.prior_mean, sc.prior_cov, method="delayed", newton=3, seed=1)
+    one = problems["one-target"]
+    with pytest.raises(ValueError, match="moves"):
+        smcmc.Tracker(one.model, one.prior_mean, one.prior_cov, method="delayed",
+                      moves="joint", seed=1)

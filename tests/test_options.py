@@ -106,17 +106,19 @@ def test_variant_options_are_refused_for_the_other_variant():
     with pytest.raises(ValueError, match=r"option\(s\) bound do not apply to variant='fast'"):
         filters.resolve_options("subsampled", {"bound": "taylor"})
     with pytest.raises(
-        ValueError, match=r"option\(s\) order, strata do not apply to variant='paper'"
+        ValueError, match=r"option\(s\) first_batch, strata do not apply to variant='paper'"
     ):
-        filters.resolve_options("subsampled", {"variant": "paper", "order": 1, "strata": False})
+        filters.resolve_options(
+            "subsampled", {"variant": "paper", "first_batch": 2, "strata": False}
+        )
     paper = filters.resolve_options("subsampled", {"variant": "paper"})
-    assert "order" not in paper and paper["bound"] == "taylor"
+    assert "strata" not in paper and paper["bound"] == "taylor"
     fast = filters.resolve_options("subsampled", {})
     assert "bound" not in fast and fast["strata"] is True
 
 
 def test_compatibility_defaults_come_from_the_declarations():
-    assert filters.FAST_DEFAULTS["newton"] == filters.defaults("subsampled", "fast")["newton"]
+    assert filters.FAST_DEFAULTS["strata"] == filters.defaults("subsampled", "fast")["strata"]
     assert filters.SUBSAMPLE_DEFAULTS == {"delta": 0.1, "gamma": 1.2, "p": 2.0, "bound": "taylor"}
     assert filters.DELAYED_DEFAULTS["guard"] == 0.5
 

@@ -9,7 +9,7 @@ decision a second time on the full data and counts the disagreements, without co
 work as cost: it measures the price of a ``delta`` on your data.
 
 The paper's variant (first-order proxies, Algorithms 2 and 3 as published) and the fast default
-(second-order proxies behind a delayed-acceptance screen) on the same short scenario.
+(a second-order screen, delayed acceptance, subsampled corrections with strata) on the same short scenario.
 """
 
 import matplotlib.pyplot as plt
@@ -24,9 +24,10 @@ for variant in ("paper", "fast"):
         r = smcmc.track(scenario, method="subsampled", variant=variant, delta=delta, seed=1,
                         n_iter=200, n_burn=50, audit=True)
         audit = r.diagnostics["audit"]
-        rows.append((variant, delta, r.subsample_fraction, audit["decisions"],
-                     sum(audit["disagreements"].values()), audit["disagreement_fraction"],
-                     r.mean_rmse))
+        bad = audit["disagreements"]  # the paper's variant splits them by move type
+        bad = sum(bad.values()) if isinstance(bad, dict) else bad
+        rows.append((variant, delta, r.subsample_fraction, audit["decisions"], bad,
+                     audit["disagreement_fraction"], r.mean_rmse))
 
 print(f"{'variant':>7} {'delta':>6} {'D':>7} {'decisions':>9} {'differ':>6} {'fraction':>8} "
       f"{'RMSE':>7}")
@@ -37,15 +38,15 @@ for variant, delta, d, n, bad, frac, rmse in rows:
 # Reading the audit
 # -----------------
 # ``decisions`` counts the decisions that were subsampled (the fast variant's screen rejects
-# most proposals in O(1), and those are not audited: no points were drawn); ``disagreements``
+# most proposals in O(1), and those are not audited: no points were drawn); the paper's variant
 # splits the differing ones by move (joint draw, refinement). The guarantee is a fraction of at
 # most ``delta``; in practice the empirical Bernstein bound is conservative and the fraction is
-# far below it. The fast variant also reports how often its screen let a proposal through and
+# far below it. The fast variant also reports how often its screen let a move through and
 # whether its guard switched the screen off:
 
 r = smcmc.track(scenario, method="subsampled", seed=1, n_iter=200, n_burn=50, audit=True)
 print("audit:", r.diagnostics["audit"])
-print("screen pass:", r.diagnostics["screen_pass"])
+print("screen pass:", r.diagnostics["screen_pass_fraction"])
 print("guard:", r.diagnostics["guard"])
 
 # %%

@@ -9,9 +9,10 @@ check of ``smcmc bench``'s configurations and the options table of the README
 (:func:`smcmc.filters.options_table`).
 
 Adding an option is one :class:`Option` in its method's declaration, and its use in the runner.
-An option that only some kernels implement says so in its ``scope`` (:data:`SCOPES`): given a
+An option that acts only on some problems says so in its ``scope`` (:data:`SCOPES`): given a
 problem it does not reach, any value but its default is refused by name, so that no option is
-ever accepted and silently ignored.
+ever accepted and silently ignored. An option that no method takes any more is refused with
+the reason it went (:data:`RETIRED`).
 """
 
 from __future__ import annotations
@@ -30,13 +31,23 @@ from smcmc.models.base import STATE_DIM
 #: matrix).
 KINDS = ("bool", "int", "float", "choice", "cov")
 
-#: Where an option can act, by the problem it is given: the kernels that implement it, or the
-#: number of targets it needs. Outside its scope only its default is accepted (the value those
-#: kernels use anyway); the text is the README's and the error message's.
-SCOPES: Mapping[str, str] = {
-    "one-target": "the one-target kernels (a one-target measurement model)",
-    "k-target": "the K-target kernels (a measurement model with n_targets)",
-    "several": "several targets (K > 1)",
+#: Where an option can act, by the problem it is given (:attr:`Option.scope`), and how the
+#: README's table says it.
+SCOPES: Mapping[str, str] = {"several": "several targets (K > 1)"}
+SCOPE_WORDS: Mapping[str, str] = {"several": "K > 1"}
+
+#: Options of earlier versions that no method takes any more, with why: the one-target screened
+#: kernel they tuned gave way to the superposition kernels, whose screen is always the
+#: second-order surrogate at the mode searched to convergence, with no re-expansion (0.2.0).
+RETIRED: Mapping[str, str] = {
+    "order": "the screen is always the second-order surrogate",
+    "newton": "the screen's mode search runs to convergence (newton stays an option of "
+    "method='laplace')",
+    "kappa": "the screen's expansion point is the mode, never moved",
+    "rho": "the screen's expansion point is the mode, never moved",
+    "settle": "the screen's expansion point is the mode, never moved",
+    "delayed": "variant='fast' always screens (delayed acceptance); method='standard' decides "
+    "on the full data",
 }
 
 #: Ranges of numeric options: the check of :mod:`smcmc._validation` and how the README writes it.
@@ -148,26 +159,21 @@ class Option:
     def applies_to(self, variant: str | None) -> bool:
         return self.variants is None or variant is None or variant in self.variants
 
-    def in_scope(self, k_target_kernels: bool, n_targets: int) -> bool:
-        """Whether the option acts on a problem whose model runs on the K-target kernels (or
-        not) with ``n_targets`` targets."""
-        if self.scope == "one-target":
-            return not k_target_kernels
-        if self.scope == "k-target":
-            return k_target_kernels
+    def in_scope(self, n_targets: int) -> bool:
+        """Whether the option acts on a problem with ``n_targets`` targets."""
         if self.scope == "several":
             return n_targets > 1
         return True
 
-    def check_scope(self, value: Any, k_target_kernels: bool, n_targets: int) -> None:
+    def check_scope(self, value: Any, n_targets: int) -> None:
         """``ValueError`` naming the option when ``value`` is not its default and the problem
         lies outside its :attr:`scope`: an option is honoured or refused, never ignored."""
-        if self.in_scope(k_target_kernels, n_targets) or _same(value, self.check(self.default)):
+        if self.in_scope(n_targets) or _same(value, self.check(self.default)):
             return
         raise ValueError(
             f"{self.name}={_show(value)} acts only on {SCOPES[self.scope]}, and this problem "
-            f"has {'a K-target' if k_target_kernels else 'a one-target'} model with K = "
-            f"{n_targets}: leave {self.name} at its default ({self.default_text.strip('`')})"
+            f"has K = {n_targets}: leave {self.name} at its default "
+            f"({self.default_text.strip('`')})"
         )
 
     # ------------------------------------------------------------------------------------------
@@ -243,5 +249,9 @@ def resolve(
         if o.applies_to(variant):
             out[o.name] = o.check(opts.pop(o.name, o.default))
     if opts:
+        retired = [name for name in sorted(opts) if name in RETIRED]
+        if retired:
+            name = retired[0]
+            raise ValueError(f"option {name} was retired in 0.2.0: {RETIRED[name]}")
         raise ValueError(f"unknown option(s) for this method: {', '.join(sorted(opts))}")
     return out

@@ -87,11 +87,7 @@ def _cfg(name, method, doc, max_seeds=None, audit=False, **options) -> BenchConf
     return BenchConfig(name, method, options, doc, max_seeds, audit)
 
 
-#: The paper's expansion schedule (predicted mean, then once after burn-in) without delayed
-#: acceptance or strata: the fast variant's pieces switched off one by one from here.
-_ABLATE = {"delayed": False, "newton": 0, "kappa": 0.0, "settle": True, "strata": False}
-
-#: The suite, in the order of the table. The "means" rows add one piece at a time.
+#: The suite, in the order of the table.
 CONFIGS: tuple[BenchConfig, ...] = (
     _cfg("standard", "standard", "full-data sequential MCMC (Algorithm 1), current terms cached, "
          "spatial index: the strongest exact sampler"),
@@ -106,18 +102,12 @@ CONFIGS: tuple[BenchConfig, ...] = (
          variant="paper"),
     _cfg("paper-nocache", "subsampled", "paper, without the current-state cache",
          max_seeds=5, variant="paper", cache=False),
-    _cfg("order2", "subsampled", "paper's schedule, second-order proxies and their T bound",
-         audit=True, order=2, **_ABLATE),
-    _cfg("order2+newton", "subsampled", "+ first expansion at the Newton mode, kept all scan",
-         audit=True, **{**_ABLATE, "newton": 3, "kappa": 16.0, "settle": False}),
-    _cfg("order2+newton+strata", "subsampled", "+ exactly summed stratum", audit=True,
-         **{**_ABLATE, "newton": 3, "kappa": 16.0, "settle": False, "strata": True}),
-    _cfg("delayed-exact", "delayed", "exact delayed acceptance, the correction on all points"),
-    _cfg("fast-nostrata", "subsampled", "delayed acceptance + Newton expansion, global bound",
-         audit=True, strata=False),
-    _cfg("fast", "subsampled", "default: order2+newton+strata with delayed acceptance",
+    _cfg("delayed-exact", "delayed", "exact delayed acceptance: the second-order screen at the "
+         "mode, the correction on the indexed points"),
+    _cfg("fast-nostrata", "subsampled", "the screen, subsampled corrections with the global "
+         "bound on every point", audit=True, strata=False),
+    _cfg("fast", "subsampled", "default: the screen, subsampled corrections with strata",
          audit=True),
-    _cfg("fast-nocache", "subsampled", "default without the cache", cache=False),
     _cfg("fast-first8", "subsampled", "default with a first batch of 8", first_batch=8),
     _cfg("fast-gamma2", "subsampled", "default with gamma = 2", gamma=2.0),
 )

@@ -689,11 +689,22 @@ def _resolve_setting(study: Study, index: int, setting: Setting) -> ResolvedSett
     for m in study.methods:
         if not m.runs_on(setting.label):
             continue
-        takes = METHOD_OPTIONS.get(m.method, frozenset())
-        shared = {k: merged[k] for k in sorted(takes) if k in merged and k not in m.options}
         own = _thaw(m.options)
+        takes = _variant_options(m.method, own)
+        shared = {k: merged[k] for k in sorted(takes) if k in merged and k not in m.options}
         options[m.label] = {**shared, **own}
     return ResolvedSetting(index, setting.label, config.to_dict(), n_iter, int(n_burn), options)
+
+
+def _variant_options(method: str, own: Mapping[str, Any]) -> frozenset[str]:
+    """The options a method of the study takes from the shared parameters: those of its variant
+    (``own["variant"]`` or the default), so that a parameter of one variant only (``cache``,
+    ``bound``) reaches the other variant's cells as its absence."""
+    if method not in filters.methods():
+        return METHOD_OPTIONS.get(method, frozenset())
+    m = filters.method(method)
+    variant = own.get("variant", filters.option("variant").default) if m.variants else None
+    return frozenset(o.name for o in m.options if o.applies_to(variant))
 
 
 def _scenario_config(scenario: dict[str, Any], preset: dict[str, Any]) -> ScenarioConfig:

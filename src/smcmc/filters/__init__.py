@@ -14,7 +14,8 @@ the :class:`~smcmc.options.Option` tuple it takes. Layout:
   what :func:`smcmc.track` runs; :class:`smcmc.Tracker` calls the steps one by one) and the
   MCMC methods' shared step and summaries;
 - one module per method (``standard``, ``subsampled``, ``delayed``, ``bootstrap``, ``kalman``,
-  ``laplace``; ``screened`` is the sampler shared by ``subsampled`` and ``delayed``).
+  ``laplace``); :mod:`smcmc.filters.superposition` runs the superposition kernels for
+  ``standard``, ``delayed`` and the fast ``subsampled``, one target as ``K = 1``.
 
 The names that used to live in ``smcmc/filters.py`` are importable from here as before.
 """
@@ -64,7 +65,6 @@ from smcmc.tracking.problem import (  # noqa: E402
 from smcmc.tracking.result import TrackResult, to_jsonable  # noqa: E402
 from smcmc.tracking.warm import warm_up  # noqa: E402
 
-_SURROGATE = ("order", "newton", "kappa", "rho", "settle", "guard")
 #: Defaults of the paper's subsampling parameters (paper, Section "Parameters").
 SUBSAMPLE_DEFAULTS = {
     k: defaults("subsampled", "paper")[k] for k in ("delta", "gamma", "p", "bound")
@@ -76,7 +76,7 @@ FAST_DEFAULTS = {
     if k not in ("proposal_cov", "variant", "cache", "audit")
 }
 #: Defaults of ``method="delayed"`` (all but ``proposal_cov``).
-DELAYED_DEFAULTS = {k: defaults("delayed")[k] for k in _SURROGATE}
+DELAYED_DEFAULTS = {k: val for k, val in defaults("delayed").items() if k != "proposal_cov"}
 
 __all__ = [
     "DEFAULT_N_PARTICLES", "DEFAULT_PROPOSAL_VAR", "DELAYED_DEFAULTS", "FAST_DEFAULTS",

@@ -1,8 +1,9 @@
 """``method="subsampled"``: adaptive subsampling, in two variants.
 
-``variant="fast"`` (default) screens each proposal with a second-order Taylor surrogate (delayed
-acceptance) and decides the correction by subsampling with an exactly summed stratum
-(:mod:`smcmc.filters.screened`); ``variant="paper"`` is the paper's Algorithms 2 and 3 exactly.
+``variant="fast"`` (default) screens each move with a second-order surrogate of the superposition
+likelihood (delayed acceptance) and decides the correction by subsampling with an exactly summed
+stratum (:mod:`smcmc.kernels.multisubsampled`), for any number of targets, one target as
+``K = 1``; ``variant="paper"`` is the paper's Algorithms 2 and 3 exactly, one target.
 """
 
 from __future__ import annotations
@@ -21,14 +22,19 @@ from smcmc.filters.common import (
     scan_fraction,
     subsample_diagnostics,
 )
-from smcmc.filters.multitarget import MOVES, MULTI_INDEX, MultiStepper, is_multi
 from smcmc.filters.registry import register
-from smcmc.filters.screened import GUARD, KAPPA, NEWTON, ORDER, RHO, SETTLE, screened_stepper
-from smcmc.kernels.screened import ScreenConfig
+from smcmc.filters.superposition import (
+    GUARD,
+    INDEX,
+    MOVES,
+    SuperpositionStepper,
+    require_superposition,
+)
 from smcmc.kernels.smcmc import PaperConfig, subsampled_scan
 from smcmc.kernels.subsample import BOUND_MODES
 from smcmc.metrics.accuracy import subsample_fraction
 from smcmc.options import Option
+from smcmc.tracking.problem import is_k_target_model
 
 VARIANTS = ("fast", "paper")
 
@@ -41,8 +47,8 @@ OPTIONS: tuple[Option, ...] = (
     PROPOSAL_COV,
     Option(
         "variant", "choice", "fast",
-        "`fast`: second-order proxies, delayed acceptance and strata; `paper`: the paper's "
-        "Algorithms 2 and 3 exactly",
+        "`fast`: a second-order screen (delayed acceptance), subsampled corrections with "
+        "strata, any K; `paper`: the paper's Algorithms 2 and 3 exactly, one target",
         choices=VARIANTS,
     ),
     Option(
@@ -67,32 +73,20 @@ OPTIONS: tuple[Option, ...] = (
     Option(
         "cache", "bool", True,
         "reuse the current state's terms while the chain stays (changes no decision; the "
-        "K-target kernels always cache their intensities)",
+        "fast variant always caches its intensities)",
         cli_help="recompute current-state terms instead of reusing them (same decisions, "
         "more work)",
-        scope="one-target",
+        variants=("paper",),
     ),
     Option(
         "audit", "bool", False,
         "also decide every move on the full data and count the disagreements (not counted as "
         "cost)",
     ),
-    _fast(ORDER),
-    Option(
-        "delayed", "bool", True,
-        "screen each proposal with the surrogate first (delayed acceptance)",
-        variants=("fast",),
-        cli_help="decide in one subsampled stage, without the surrogate screen",
-        scope="one-target",
-    ),
     Option(
         "first_batch", "int", 1, "points in the first batch", range="positive",
         variants=("fast",), metavar="B",
     ),
-    _fast(NEWTON),
-    _fast(KAPPA),
-    _fast(RHO),
-    _fast(SETTLE),
     Option(
         "strata", "bool", True,
         "sum the points near the expansion point exactly (a stratum) and subsample the rest",
@@ -100,7 +94,7 @@ OPTIONS: tuple[Option, ...] = (
         cli_help="subsample every point with the global bound (no exactly summed stratum)",
     ),
     _fast(GUARD),
-    _fast(MULTI_INDEX),
+    _fast(INDEX),
     _fast(MOVES),
 )
 
@@ -149,19 +143,12 @@ class PaperStepper(ChainStepper):
 )
 def _subsampled(setup, n_iter: int, n_burn: int, opts: dict):
     if opts["variant"] == "paper":
-        if is_multi(setup):
-            raise ValueError('variant="paper" tracks one target; with several use the default '
-                             'variant="fast"')
+        if is_k_target_model(setup.model):
+            raise ValueError('variant="paper" tracks a one-target model; with a K-target one '
+                             'use the default variant="fast"')
         return _paper(setup, n_iter, n_burn, opts)
-    if is_multi(setup):  # order=1, delayed=False: refused by their scope
-        return MultiStepper(setup, n_iter, n_burn, opts, delayed=True, subsample=True)
-    cfg = ScreenConfig(
-        order=opts["order"], delayed=opts["delayed"], subsample=True, delta=opts["delta"],
-        gamma=opts["gamma"], p=opts["p"], first_batch=opts["first_batch"],
-        newton=opts["newton"], kappa=opts["kappa"], rho=opts["rho"], settle=opts["settle"],
-        strata=opts["strata"], cache=opts["cache"], audit=opts["audit"], guard=opts["guard"],
-    )
-    return screened_stepper(setup, n_iter, n_burn, opts, cfg)
+    require_superposition(setup, "subsampled")
+    return SuperpositionStepper(setup, n_iter, n_burn, opts, delayed=True, subsample=True)
 
 
 def _paper(setup, n_iter: int, n_burn: int, opts: dict) -> PaperStepper:

@@ -5,8 +5,9 @@ The objective is the log posterior of the position ``e = Hx_k`` with the predict
 
     f(e) = sum_i l_i(e) - (e - m)^T C^{-1} (e - m) / 2.
 
-Both the fast sampler's expansion point (:mod:`smcmc.kernels.screened`) and the Laplace filter
-(:mod:`smcmc.kernels.laplace`) stand on it, so it has to hold where a plain Newton iteration
+The Laplace filter (:mod:`smcmc.kernels.laplace`) stands on it (the screened samplers' mode
+search, :func:`smcmc.kernels.multidelayed.second_mode`, follows the same plan on the
+superposition's cache), so it has to hold where a plain Newton iteration
 does not: far from the mode the terms are not concave (a point at a few sigma is half target,
 half clutter), and a target that manoeuvred sits several predictive sds from ``m``. Hence:
 
@@ -34,7 +35,6 @@ import numpy as np
 from numba import njit
 
 from smcmc.kernels.measurement import precision
-from smcmc.kernels.moves import Motion, position, predict
 from smcmc.kernels.proxy import ZX, ZY, expand
 
 #: Gate of the global candidate search: predictive-plus-noise Mahalanobis radius.
@@ -48,46 +48,6 @@ ARMIJO = 1e-4
 MAX_HALVINGS = 30
 
 
-@njit(cache=True)
-def predictive_moments(prev: np.ndarray, motion: Motion, t: int, out: np.ndarray) -> None:
-    """Mean and covariance of the predicted position ``H(A x_{k-1,t} + v)`` of target block
-    ``t`` over the particles ``prev`` (N, K, 4).
-
-    Writes ``[m_x, m_y, C_xx, C_xy, C_yy]`` to ``out``: the moments of the stored particles
-    pushed through the transition, ``C = H (A S A^T + Q) H^T``.
-    """
-    a, chol_q, h = motion.a, motion.chol_q, motion.h
-    n = prev.shape[0]
-    mean = np.zeros(4)
-    for j in range(n):
-        mean += prev[j, t]
-    mean /= n
-    pm = np.empty(4)
-    predict(a, mean, pm)
-    cov = np.zeros((2, 2))
-    d = np.empty(4)
-    ad = np.empty(4)
-    for j in range(n):
-        for r in range(4):
-            d[r] = prev[j, t, r] - mean[r]
-        predict(a, d, ad)
-        hd = position(h, ad)
-        for r in range(2):
-            for c in range(2):
-                cov[r, c] += hd[r] * hd[c]
-    hl = np.empty((2, 4))  # H chol(Q): H Q H^T = (H L)(H L)^T
-    for r in range(2):
-        for c in range(4):
-            hl[r, c] = (h[r, 0] * chol_q[0, c] + h[r, 1] * chol_q[1, c]
-                        + h[r, 2] * chol_q[2, c] + h[r, 3] * chol_q[3, c])
-    for r in range(2):
-        for c in range(2):
-            q = 0.0
-            for s in range(4):
-                q += hl[r, s] * hl[c, s]
-            cov[r, c] = cov[r, c] / max(n - 1, 1) + q
-    out[0], out[1] = position(h, pm)
-    out[2], out[3], out[4] = cov[0, 0], 0.5 * (cov[0, 1] + cov[1, 0]), cov[1, 1]
 
 
 @njit(inline="always")
@@ -176,6 +136,20 @@ def _ascend(
     return passes, current
 
 
+@njit(inline="always")
+def block_sum(counts: np.ndarray, sx: np.ndarray, sy: np.ndarray, c0: int,
+              c1: int) -> tuple[int, float, float]:
+    """The points of the 3x3 block of cells around ``(c0, c1)`` and their coordinates' sums."""
+    n = 0
+    bx = by = 0.0
+    for u in range(c0 - 1, c0 + 2):
+        for w in range(c1 - 1, c1 + 2):
+            n += counts[u, w]
+            bx += sx[u, w]
+            by += sy[u, w]
+    return n, bx, by
+
+
 @njit(cache=True)
 def _densest_block(rec, pts: np.ndarray, pred: np.ndarray, out: np.ndarray) -> int:
     """Mean of the points in the densest 3x3 block of cells inside the gate.
@@ -222,13 +196,7 @@ def _densest_block(rec, pts: np.ndarray, pred: np.ndarray, out: np.ndarray) -> i
         for c1 in range(1, n1 + 1):
             if counts[c0, c1] == 0:
                 continue
-            n = 0
-            bx = by = 0.0
-            for u in range(c0 - 1, c0 + 2):
-                for w in range(c1 - 1, c1 + 2):
-                    n += counts[u, w]
-                    bx += sx[u, w]
-                    by += sy[u, w]
+            n, bx, by = block_sum(counts, sx, sy, c0, c1)
             if n > best:
                 best = n
                 out[0], out[1] = bx / n, by / n

@@ -19,29 +19,34 @@ the surrogate only decides how often stage 2 is paid for.
 
 **The expansion point** is the mode of each target's position given the others, under the
 likelihood and the Gaussian predictive ``N(H A mean_t, H (A C_t A^T + Q) H^T)`` of its stored
-particles (``C_t`` their covariance): Newton steps, target by target, each step kept only if it
-raises that log posterior (halved otherwise). The chain starts there
+particles (``C_t`` their covariance): Newton steps (MAP-EM steps where the log posterior is not
+concave), target by target, each step kept only if it raises that log posterior (halved
+otherwise). Then, per target, a second ascent from the densest block of points in its gate
+away from that mode (:func:`second_mode`, as :mod:`smcmc.kernels.mode` does for the Laplace
+filter); the mode of the larger Laplace mass is kept. The chain starts there
 (:func:`smcmc.kernels.moves.start_at`).
 
-**The guard** (as the one-target screen's, :mod:`smcmc.kernels.screened`, target by target).
-Where the quadratic surrogate is lighter-tailed than the posterior (few target points, a
-broad or skewed posterior), the screen rejects the moves into the tails and a chain that gets
-there stays. A target's moves are decided by exact MH from the start of the scan when its mode
-explains fewer than :data:`~smcmc.kernels.screened.GUARD_MIN_TARGET` expected points
-(``sum_i w_it``), or from the middle of burn-in on when its second stage accepted fewer than
-``guard`` of the moves that passed the screen in the first half of burn-in (``guard = 0``:
-never). An all-target draw is screened only while no target is guarded. The decisions use
+**The guard**, target by target. Where the quadratic surrogate is lighter-tailed than the posterior
+(few target points, a broad or skewed posterior), the screen rejects the moves into the tails and a
+chain that gets there stays. A target's moves are decided by exact MH from the start of the scan
+when its posterior has a second mode within :data:`BIMODAL_GAP` nats of Laplace mass (a quadratic
+around one mode has no mass at the other), or its mode explains fewer than :data:`GUARD_MIN_TARGET`
+expected points (``sum_i w_it``), or from the middle of burn-in on when its second stage accepted
+fewer than ``guard`` of the moves that passed the screen in the first half of burn-in (``guard =
+0``: never). An all-target draw is screened only while no target is guarded. The decisions use
 burn-in only, so the kept samples come from one fixed kernel per target.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from smcmc.kernels.grid import UNION_CELLS, union_cells
+from smcmc.kernels.grid import UNION_CELLS, cell_span, union_cells
+from smcmc.kernels.mode import block_sum
 from smcmc.kernels.moves import Chain, Motion, block_position, keep, new_walk, start_at
 from smcmc.kernels.multitarget import (
     Cache,
@@ -55,11 +60,28 @@ from smcmc.kernels.multitarget import (
     scan_grid,
     start_cache,
 )
-from smcmc.kernels.screened import GUARD_MIN_TARGET
 from smcmc.kernels.targets import Targets
+
+#: Below this many expected points of a target at its mode (``sum_i w_it``) its posterior is
+#: too far from Gaussian for the quadratic surrogate, and too cheap to need it.
+GUARD_MIN_TARGET = 10.0
+
+#: A second local mode of a target's position within this many nats of Laplace mass (a
+#: thousandth of the mode's) makes its posterior bimodal for the guard.
+BIMODAL_GAP = 6.9
+#: The second ascent starts at the densest block of at least this many points within this many
+#: sds of the target's predictive (the gate), on at most this many cells a side.
+MIN_BLOCK_POINTS, GATE_SDS, MAX_CELLS_PER_AXIS = 3, 5.0, 64
+#: Why a target's screen is off (``guarded``): too few points at its mode, its second stage's
+#: acceptance at mid burn-in, a second mode.
+GUARD_FEW_POINTS, GUARD_STAGE2, GUARD_BIMODAL = 1, 2, 3
 
 #: Newton sweeps over the targets, Newton steps per target per sweep, and step halvings.
 SWEEPS, STEPS, HALVINGS = 3, 4, 6
+#: Newton steps of each of the two ascents that look for a second mode (:func:`second_mode`).
+ASCENT_STEPS = 20
+#: The Newton decrement at which those ascents stop: 1e-6 nats, far below :data:`BIMODAL_GAP`.
+ASCENT_TOL = 1e-6
 
 
 class MultiDelayedScan(NamedTuple):
@@ -177,6 +199,82 @@ def _predictive(prev: np.ndarray, motion: Motion, t: int) -> tuple:
     return m[0], m[1], v[1, 1] / det, -v[0, 1] / det, v[0, 0] / det
 
 
+class Sums(NamedTuple):
+    """The surrogate's sums at a state (:func:`_expansion_block` adds into them): ``g`` (K, 2),
+    ``hess`` (2K, 2K), ``mass`` (K,) (``sum_i w_it``), and the cells' scratch."""
+
+    g: np.ndarray
+    hess: np.ndarray
+    mass: np.ndarray
+    cells: np.ndarray
+
+
+@njit(inline="always")
+def new_sums(k: int) -> Sums:
+    return Sums(np.zeros((k, 2)), np.zeros((2 * k, 2 * k)), np.zeros(k),
+                np.empty(UNION_CELLS, dtype=np.int64))
+
+
+@njit(inline="always")
+def _ascend(rec: Targets, grid, cache: Cache, pos: np.ndarray, t: int, pred: tuple, steps: int,
+            tol: float, sums: Sums) -> tuple[int, float]:
+    """Up to ``steps`` Newton steps of target ``t``'s position given the others, under the
+    likelihood and its predictive ``pred`` (:func:`_predictive`), each kept only if it raises
+    the log posterior (halved otherwise), the cache following. Returns the points visited and
+    the log-likelihood gained."""
+    m0, m1, v00, v01, v11 = pred
+    g, hess, mass, cells = sums
+    visited = 0
+    gain = 0.0
+    for _step in range(steps):
+        g[t, 0] = g[t, 1] = mass[t] = 0.0
+        hess[2 * t, 2 * t] = hess[2 * t, 2 * t + 1] = 0.0
+        hess[2 * t + 1, 2 * t] = hess[2 * t + 1, 2 * t + 1] = 0.0
+        visited += _expansion_block(rec, grid, cache, pos, t, cells, g, hess, False, mass)
+        d0, d1 = pos[t, 0] - m0, pos[t, 1] - m1
+        gr0 = g[t, 0] - (v00 * d0 + v01 * d1)
+        gr1 = g[t, 1] - (v01 * d0 + v11 * d1)
+        a00 = hess[2 * t, 2 * t] - v00
+        a01 = hess[2 * t, 2 * t + 1] - v01
+        a11 = hess[2 * t + 1, 2 * t + 1] - v11
+        det = a00 * a11 - a01 * a01
+        if a00 < 0.0 and det > 0.0:
+            s0 = -(a11 * gr0 - a01 * gr1) / det
+            s1 = -(-a01 * gr0 + a00 * gr1) / det
+            if s0 * gr0 + s1 * gr1 < tol:
+                break
+        else:
+            # Not concave here (between clusters, or among clutter): the MAP-EM step of the
+            # target/clutter mixture, (V + sum_i w_it Sigma_t^-1)^-1 grad, an ascent direction
+            # (as :mod:`smcmc.kernels.mode`'s); the predictive's scale alone overshoots by
+            # orders of magnitude where it is broad.
+            b00 = v00 + mass[t] * rec.prec[t, 0]
+            b01 = v01 + mass[t] * rec.prec[t, 1]
+            b11 = v11 + mass[t] * rec.prec[t, 2]
+            bdet = b00 * b11 - b01 * b01
+            s0 = (b11 * gr0 - b01 * gr1) / bdet
+            s1 = (-b01 * gr0 + b00 * gr1) / bdet
+        moved = False
+        for _half in range(HALVINGS):
+            n0, n1 = pos[t, 0] + s0, pos[t, 1] + s1
+            ratio, n, vis = one_target_ratio(rec, grid, cache, t, pos[t, 0], pos[t, 1], n0, n1)
+            visited += vis
+            e0, e1 = n0 - m0, n1 - m1
+            prior = -0.5 * (v00 * (e0 * e0 - d0 * d0) + 2.0 * v01 * (e0 * e1 - d0 * d1)
+                            + v11 * (e1 * e1 - d1 * d1))
+            if ratio + prior > 0.0:
+                commit_one(grid, cache, t, n)
+                pos[t, 0], pos[t, 1] = n0, n1
+                gain += ratio
+                moved = True
+                break
+            s0 *= 0.5
+            s1 *= 0.5
+        if not moved:
+            break
+    return visited, gain
+
+
 @njit(cache=True)
 def mode_search(rec: Targets, grid, cache: Cache, prev: np.ndarray, motion: Motion,
                 pos: np.ndarray, tol: float = 0.0) -> int:
@@ -186,56 +284,147 @@ def mode_search(rec: Targets, grid, cache: Cache, prev: np.ndarray, motion: Moti
     mode a step gains less than the sums' rounding, and its halvings would each pay for an
     exact ratio to find that out. Returns the points visited."""
     k = pos.shape[0]
-    g = np.zeros((k, 2))
-    hess = np.zeros((2 * k, 2 * k))
-    mass = np.zeros(k)
-    cells = np.empty(UNION_CELLS, dtype=np.int64)
+    sums = new_sums(k)
     visited = 0
     for _ in range(SWEEPS):
         for t in range(k):
-            m0, m1, v00, v01, v11 = _predictive(prev, motion, t)
-            for _step in range(STEPS):
-                g[t, 0] = g[t, 1] = 0.0
-                hess[2 * t, 2 * t] = hess[2 * t, 2 * t + 1] = 0.0
-                hess[2 * t + 1, 2 * t] = hess[2 * t + 1, 2 * t + 1] = 0.0
-                visited += _expansion_block(rec, grid, cache, pos, t, cells, g, hess, False,
-                                            mass)
-                d0, d1 = pos[t, 0] - m0, pos[t, 1] - m1
-                gr0 = g[t, 0] - (v00 * d0 + v01 * d1)
-                gr1 = g[t, 1] - (v01 * d0 + v11 * d1)
-                a00 = hess[2 * t, 2 * t] - v00
-                a01 = hess[2 * t, 2 * t + 1] - v01
-                a11 = hess[2 * t + 1, 2 * t + 1] - v11
-                det = a00 * a11 - a01 * a01
-                if a00 < 0.0 and det > 0.0:
-                    s0 = -(a11 * gr0 - a01 * gr1) / det
-                    s1 = -(-a01 * gr0 + a00 * gr1) / det
-                    if s0 * gr0 + s1 * gr1 < tol:
-                        break
-                else:
-                    # Not concave here: a step along the gradient, scaled by the predictive.
-                    vdet = v00 * v11 - v01 * v01
-                    s0 = (v11 * gr0 - v01 * gr1) / vdet
-                    s1 = (-v01 * gr0 + v00 * gr1) / vdet
-                moved = False
-                for _half in range(HALVINGS):
-                    n0, n1 = pos[t, 0] + s0, pos[t, 1] + s1
-                    ratio, n, vis = one_target_ratio(rec, grid, cache, t, pos[t, 0], pos[t, 1],
-                                                     n0, n1)
-                    visited += vis
-                    e0, e1 = n0 - m0, n1 - m1
-                    prior = -0.5 * (v00 * (e0 * e0 - d0 * d0) + 2.0 * v01 * (e0 * e1 - d0 * d1)
-                                    + v11 * (e1 * e1 - d1 * d1))
-                    if ratio + prior > 0.0:
-                        commit_one(grid, cache, t, n)
-                        pos[t, 0], pos[t, 1] = n0, n1
-                        moved = True
-                        break
-                    s0 *= 0.5
-                    s1 *= 0.5
-                if not moved:
-                    break
+            vis, _ = _ascend(rec, grid, cache, pos, t, _predictive(prev, motion, t), STEPS, tol,
+                             sums)
+            visited += vis
     return visited
+
+
+@njit(inline="always")
+def eigenvalues(a: float, b: float, c: float) -> tuple[float, float]:
+    """The eigenvalues ``(lo, hi)`` of the symmetric matrix ``[[a, b], [b, c]]``."""
+    half = 0.5 * (a + c)
+    root = math.sqrt(0.25 * (a - c) ** 2 + b * b)
+    return half - root, half + root
+
+
+@njit(inline="always")
+def _densest_block(rec: Targets, grid, cache: Cache, t: int, pred: tuple, a0: float,
+                   a1: float) -> tuple:
+    """The mean of the points in the densest 3x3 block of cells within :data:`GATE_SDS` sds of
+    target ``t``'s predictive ``pred`` (its position's, widened by ``Sigma_t``) whose mean lies
+    more than two measurement sds from the mode ``(a0, a1)`` (a block nearer is the mode's own);
+    cells as wide as ``Sigma_t``'s largest sd (coarser past :data:`MAX_CELLS_PER_AXIS` a side).
+    Returns ``(n, x, y)``, ``n = 0`` when there is no such block."""
+    m0, m1, v00, v01, v11 = pred
+    vdet = v00 * v11 - v01 * v01
+    p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
+    pdet = p00 * p11 - p01 * p01
+    s00 = v11 / vdet + p11 / pdet
+    s01 = -v01 / vdet - p01 / pdet
+    s11 = v00 / vdet + p00 / pdet
+    det = s00 * s11 - s01 * s01
+    if not det > 0.0:
+        return 0, 0.0, 0.0
+    j00, j01, j11 = s11 / det, -s01 / det, s00 / det
+    half0, half1 = GATE_SDS * math.sqrt(s00), GATE_SDS * math.sqrt(s11)
+    if not (math.isfinite(half0) and math.isfinite(half1)):
+        return 0, 0.0, 0.0
+    lam_min, _ = eigenvalues(p00, p01, p11)  # of Sigma_t^-1: 1 / Sigma_t's largest variance
+    width = max(1.0 / math.sqrt(lam_min), 2.0 * max(half0, half1) / MAX_CELLS_PER_AXIS)
+    n0 = int(math.ceil(2.0 * half0 / width))  # noqa: RUF046 (numba's ceil types as float)
+    n1 = int(math.ceil(2.0 * half1 / width))  # noqa: RUF046
+    lo0, lo1 = m0 - half0, m1 - half1
+    counts = np.zeros((n0 + 2, n1 + 2), dtype=np.int64)
+    sx = np.zeros((n0 + 2, n1 + 2))
+    sy = np.zeros((n0 + 2, n1 + 2))
+    g2 = GATE_SDS * GATE_SDS
+    ix0, ix1, iy0, iy1 = cell_span(grid, m0, m1, max(half0, half1))
+    for iy in range(iy0, iy1 + 1):
+        for ix in range(ix0, ix1 + 1):
+            j = iy * grid.nx + ix
+            for p in range(grid.start[j], grid.start[j + 1]):
+                zx, zy = cache.zx[p], cache.zy[p]
+                dx, dy = zx - m0, zy - m1
+                if j00 * dx * dx + 2.0 * j01 * dx * dy + j11 * dy * dy > g2:
+                    continue
+                c0 = min(max(int((zx - lo0) / width), 0), n0 - 1) + 1
+                c1 = min(max(int((zy - lo1) / width), 0), n1 - 1) + 1
+                counts[c0, c1] += 1
+                sx[c0, c1] += zx
+                sy[c0, c1] += zy
+    best, bx, by = 0, 0.0, 0.0
+    for c0 in range(1, n0 + 1):
+        for c1 in range(1, n1 + 1):
+            if counts[c0, c1] == 0:
+                continue
+            n, ax, ay = block_sum(counts, sx, sy, c0, c1)
+            e0, e1 = ax / n - a0, ay / n - a1
+            if n > best and p00 * e0 * e0 + 2.0 * p01 * e0 * e1 + p11 * e1 * e1 > 4.0:
+                best, bx, by = n, ax / n, ay / n
+    return best, bx, by
+
+
+@njit(inline="always")
+def _log_mass(rec: Targets, grid, cache: Cache, pos: np.ndarray, t: int, pred: tuple,
+              sums: Sums) -> tuple[float, int]:
+    """The Laplace log mass of target ``t``'s conditional posterior at the cache's state, less
+    its log likelihood (which the caller tracks as differences): ``prior - log det(A) / 2``,
+    ``A`` the negative Hessian of the log posterior (flat or a saddle: no correction). Returns it
+    and the points visited."""
+    m0, m1, v00, v01, v11 = pred
+    g, hess, mass, cells = sums
+    g[t, 0] = g[t, 1] = 0.0
+    hess[2 * t, 2 * t] = hess[2 * t, 2 * t + 1] = 0.0
+    hess[2 * t + 1, 2 * t] = hess[2 * t + 1, 2 * t + 1] = 0.0
+    visited = _expansion_block(rec, grid, cache, pos, t, cells, g, hess, False, mass)
+    d0, d1 = pos[t, 0] - m0, pos[t, 1] - m1
+    out = -0.5 * (v00 * d0 * d0 + 2.0 * v01 * d0 * d1 + v11 * d1 * d1)
+    a00 = v00 - hess[2 * t, 2 * t]
+    a01 = v01 - hess[2 * t, 2 * t + 1]
+    a11 = v11 - hess[2 * t + 1, 2 * t + 1]
+    det = a00 * a11 - a01 * a01
+    if a00 > 0.0 and det > 0.0:
+        out -= 0.5 * math.log(det)
+    return out, visited
+
+
+@njit(cache=True)
+def second_mode(rec: Targets, grid, cache: Cache, prev: np.ndarray, motion: Motion,
+                pos: np.ndarray, t: int, tol: float) -> tuple[float, int]:
+    """Look for a second local mode of target ``t``'s position given the others, away from its
+    mode ``pos[t]`` (:func:`mode_search`): an ascent from the densest block of points in its
+    gate more than two measurement sds from the mode (:func:`_densest_block`).
+    The mode of the larger Laplace mass becomes ``pos[t]`` (the cache following). Returns the
+    log Laplace mass of the mode less that of the other (``inf``: none found) and the points
+    visited."""
+    k = pos.shape[0]
+    pred = _predictive(prev, motion, t)
+    a0, a1 = pos[t, 0], pos[t, 1]
+    n_block, b0, b1 = _densest_block(rec, grid, cache, t, pred, a0, a1)
+    if n_block < MIN_BLOCK_POINTS:
+        return math.inf, 0
+    p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
+    sums = new_sums(k)
+    # Both ascents to convergence, so that their masses compare two modes: the mode search's
+    # few steps a target can stop short of one where the start lay between two. Steps that gain
+    # less than ASCENT_TOL change no mass by more than that: they are not taken.
+    tol = max(tol, ASCENT_TOL)
+    visited, _ = _ascend(rec, grid, cache, pos, t, pred, ASCENT_STEPS, tol, sums)
+    a0, a1 = pos[t, 0], pos[t, 1]
+    mass_a, vis = _log_mass(rec, grid, cache, pos, t, pred, sums)
+    visited += vis
+    jump, n, vis = one_target_ratio(rec, grid, cache, t, a0, a1, b0, b1)
+    commit_one(grid, cache, t, n)
+    pos[t, 0], pos[t, 1] = b0, b1
+    vis2, gain = _ascend(rec, grid, cache, pos, t, pred, ASCENT_STEPS, tol, sums)
+    visited += vis + vis2
+    e0, e1 = pos[t, 0] - a0, pos[t, 1] - a1
+    if p00 * e0 * e0 + 2.0 * p01 * e0 * e1 + p11 * e1 * e1 < 1e-2:
+        return math.inf, visited  # the same mode, reached again
+    rest, vis = _log_mass(rec, grid, cache, pos, t, pred, sums)
+    visited += vis
+    mass_b = jump + gain + rest  # log likelihoods as differences from the first mode's
+    if mass_b > mass_a:
+        return mass_b - mass_a, visited
+    _, n, vis = one_target_ratio(rec, grid, cache, t, pos[t, 0], pos[t, 1], a0, a1)
+    commit_one(grid, cache, t, n)
+    pos[t, 0], pos[t, 1] = a0, a1
+    return mass_a - mass_b, visited + vis
 
 
 @njit(inline="always")
@@ -336,6 +525,10 @@ def screen_start(prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motio
     cache, _ = start_cache(rec, zx, zy, grid, start, motion.h)
     evaluations = zx.shape[0]
     evaluations += mode_search(rec, grid, cache, prev, motion, pos, tol)
+    gaps = np.full(k, math.inf)
+    for t in range(k):
+        gaps[t], visited = second_mode(rec, grid, cache, prev, motion, pos, t, tol)
+        evaluations += visited
     start_at(prev, motion, pos, rng, walk.xprev, walk.x)
     g = np.zeros((k, 2))
     hess = np.zeros((2 * k, 2 * k))
@@ -346,8 +539,10 @@ def screen_start(prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motio
     guarded = np.zeros(k, dtype=np.int64)
     if guard > 0.0:
         for t in range(k):
-            if mass[t] < GUARD_MIN_TARGET:
-                guarded[t] = 1
+            if gaps[t] < BIMODAL_GAP:
+                guarded[t] = GUARD_BIMODAL
+            elif mass[t] < GUARD_MIN_TARGET:
+                guarded[t] = GUARD_FEW_POINTS
     nb_lo, nb = neighbours(hess)
     return grid, cache, pos, g, hess, nb_lo, nb, guarded, evaluations
 
@@ -361,7 +556,7 @@ def mid_burn_guard(guarded: np.ndarray, passed: np.ndarray, accepted: np.ndarray
     n = 0
     for t in range(guarded.shape[0]):
         if guarded[t] == 0 and passed[t] > 0 and accepted[t] < guard * passed[t]:
-            guarded[t] = 2
+            guarded[t] = GUARD_STAGE2
             n += 1
     return n
 

@@ -44,12 +44,11 @@ threshold, with probability at most ``2 (|R_t| eps + slack_t)`` (``log u`` has d
 1 there). The rule runs at ``delta`` less that, so each decision differs from the exact one
 with probability at most ``delta`` (the audit counts the disagreements).
 
-**The ball** of target ``t`` is :data:`~smcmc.kernels.screened.BALL_SDS` standard deviations of
-the surrogate's likelihood block ``-H_tt`` around ``p^_t``. A one-target move is subsampled only
-while every target's current position, and the proposal, lie in their balls; otherwise, for a
-guarded target, and for all-target draws, the move is decided on the exact indexed ratio as in
-:mod:`smcmc.kernels.multidelayed`. Which way a decision is computed depends on the current state
-and the proposal only.
+**The ball** of target ``t`` is :data:`BALL_SDS` standard deviations of the surrogate's likelihood
+block ``-H_tt`` around ``p^_t``. A one-target move is subsampled only while every target's current
+position, and the proposal, lie in their balls; otherwise, for a guarded target, and for all-target
+draws, the move is decided on the exact indexed ratio as in :mod:`smcmc.kernels.multidelayed`. Which
+way a decision is computed depends on the current state and the proposal only.
 
 **The cache.** Subsampled decisions read a solo point's current term from a per-row cache
 valid for the target's current position (one ``exp`` and one ``log`` a drawn point otherwise)
@@ -75,6 +74,7 @@ from smcmc.kernels.multidelayed import (
     _deviations,
     _surrogate_change,
     accept_deviations,
+    eigenvalues,
     mid_burn_guard,
     proposal_deviations,
     screen_start,
@@ -90,7 +90,6 @@ from smcmc.kernels.multitarget import (
     propose_move,
 )
 from smcmc.kernels.proxy import move_coefficients, residual_range
-from smcmc.kernels.screened import BALL_SDS
 from smcmc.kernels.subsample import UNIFORM_BLOCK, look_schedule, merge_batch
 from smcmc.kernels.targets import Targets, quad, share
 
@@ -110,6 +109,9 @@ INFLUENCE = 1e-6
 #: (:func:`~smcmc.kernels.multidelayed.mode_search`): a predicted gain of 5e-7 nats, a step of
 #: about 0.001 of the posterior's standard deviation.
 MODE_TOL = 1e-6
+#: A target's ball (module docstring) is this many standard deviations of ``-H_tt``: the
+#: per-point bounds of the strata hold for positions within it.
+BALL_SDS = 4.0
 #: Strata candidates ``T_i > T_max 2^-(j+1)``, ``j = 0 .. STRATA_LEVELS - 1``.
 STRATA_LEVELS = 40
 
@@ -209,18 +211,10 @@ class Strata(NamedTuple):
 
 
 @njit(inline="always")
-def _eigenvalues(a: float, b: float, c: float) -> tuple[float, float]:
-    """The eigenvalues ``(lo, hi)`` of the symmetric matrix ``[[a, b], [b, c]]``."""
-    half = 0.5 * (a + c)
-    root = math.sqrt(0.25 * (a - c) ** 2 + b * b)
-    return half - root, half + root
-
-
-@njit(inline="always")
 def _ball(hess: np.ndarray, t: int) -> float:
     """``BALL_SDS`` standard deviations of ``-H_tt``, or ``inf`` where it is not positive
     definite."""
-    lam_min, _ = _eigenvalues(-hess[2 * t, 2 * t], -hess[2 * t, 2 * t + 1],
+    lam_min, _ = eigenvalues(-hess[2 * t, 2 * t], -hess[2 * t, 2 * t + 1],
                               -hess[2 * t + 1, 2 * t + 1])
     if not lam_min > 0.0:
         return math.inf
@@ -285,7 +279,7 @@ def _geometry(rec: Targets, hess: np.ndarray) -> Geometry:
     for t in range(k):
         geo.ball[t] = _ball(hess, t)
         geo.reach[t] = rec.radius[t] + geo.ball[t]
-        _, lam_max = _eigenvalues(rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2])
+        _, lam_max = eigenvalues(rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2])
         geo.rho[t] = geo.ball[t] * math.sqrt(lam_max)
         geo.scale[t] = lam_max**1.5
     return geo

@@ -27,8 +27,8 @@ import math
 import numpy as np
 from numba import njit
 
-from smcmc.kernels.likelihood import CACHED, GX, GY, HXX, HXY, HYY, ZX, ZY, quad
-from smcmc.kernels.measurement import expansion_row, point_bound, precision
+from smcmc.kernels.likelihood import CACHED, GX, GY, HXX, HXY, HYY, ZX, ZY
+from smcmc.kernels.measurement import expansion_row
 
 #: Slack added to every range bound: the terms are computed in floating point, and a bound of
 #: exactly 0 (second-order proxies without clutter) must still cover their rounding, which for
@@ -91,13 +91,6 @@ def move_coefficients(
         out[2] = out[3] = out[4] = 0.0
 
 
-@njit(inline="always")
-def proxy_sum(sums: np.ndarray, coef: np.ndarray) -> float:
-    """``sum_i p_i`` from the stored column sums: O(1)."""
-    return (
-        sums[0] * coef[0] + sums[1] * coef[1] + sums[2] * coef[2] + sums[3] * coef[3]
-        + sums[4] * coef[4]
-    )
 
 
 @njit(inline="always")
@@ -129,90 +122,4 @@ def residual_range(
     return 2.0 * b + ROUNDING_SLACK
 
 
-@njit(cache=True)
-def point_bounds(
-    rec, pts: np.ndarray, e0: float, e1: float, lam_max: float, radius: float, out: np.ndarray,
-) -> None:
-    """Per-point third-derivative bounds ``T_i`` valid for every position within ``radius`` of
-    ``e`` (Euclidean, in position space).
 
-    For such a position the whitened distance to ``z_i`` lies in ``[r_lo, r_hi] = [d_i - rho,
-    d_i + rho]`` with ``d_i`` the whitened distance of ``e`` and ``rho = radius
-    sqrt(lam_max)``. In the notation of
-    :attr:`~smcmc.models.PoissonClutterLikelihood.third_derivative_bound`,
-    ``|tau (3 - (1 - 2w) tau^2)| <= 3 r + r^3`` and ``w (1 - w) <= min(w, 1 - w)`` with ``w``
-    decreasing in ``r``, so
-
-        T_i = lam_max^{3/2} min(w(r_lo), 1 - w(r_hi)) (3 r_hi + r_hi^3).
-
-    Cruder than the global ``T`` near the clutter/target transition, but orders of magnitude
-    smaller for the points well inside the target's peak and for far clutter, which are most
-    points: those go to the subsampled stratum, the few others are summed exactly.
-    """
-    p00, p01, p11 = precision(rec)
-    rho = radius * math.sqrt(lam_max)
-    scale = lam_max**1.5
-    for i in range(pts.shape[0]):
-        row = pts[i]
-        dx = row[ZX] - e0
-        dy = row[ZY] - e1
-        d = math.sqrt(quad(dx, dy, p00, p01, p11))
-        out[i] = point_bound(rec, row, d, rho, scale)
-
-
-@njit(cache=True)
-def split_exact(
-    pts: np.ndarray, cache_gen: np.ndarray, tb: np.ndarray, bound: float, budget: float,
-) -> tuple[int, float]:
-    """Choose the exactly-summed stratum and move its rows to the front of ``pts``.
-
-    Candidate strata are ``{i : T_i > bound 2^-j}``, ``j = 0 .. 40``; the one minimising
-    ``|E| + budget 2^-j`` is kept, where ``budget`` estimates the points a second stage would
-    draw with the global bound (the sampled stratum's draws shrink in proportion to its bound).
-    The choice affects speed only: every decision stays valid. Rows keep their cache entries.
-
-    Returns
-    -------
-    n_exact : rows ``[0, n_exact)`` are summed exactly.
-    rest_bound : ``max T_i`` over the other rows (``<= bound``).
-    """
-    m = pts.shape[0]
-    counts = np.zeros(42, dtype=np.int64)
-    for i in range(m):
-        t = min(tb[i], bound)
-        if t <= 0.0:
-            j = 41
-        else:
-            # T_i in (bound 2^-(j+1), bound 2^-j]; int() keeps numba's typing integral
-            j = min(41, int(math.floor(-math.log2(t / bound))))  # noqa: RUF046
-        counts[j] += 1
-    best_j = -1
-    best = budget  # j = -1: no exact stratum, the global bound
-    above = 0
-    for j in range(41):
-        above += counts[j]  # points with T_i > bound 2^-(j+1)
-        cost = above + budget * 2.0 ** (-(j + 1))
-        if cost < best:
-            best, best_j = cost, j
-    if best_j < 0:
-        return 0, bound
-    cut = bound * 2.0 ** (-(best_j + 1))
-    n = 0
-    rest = 0.0
-    for i in range(m):
-        if min(tb[i], bound) > cut:
-            if i != n:
-                for c in range(pts.shape[1]):
-                    tmp = pts[n, c]
-                    pts[n, c] = pts[i, c]
-                    pts[i, c] = tmp
-                g = cache_gen[n]
-                cache_gen[n] = cache_gen[i]
-                cache_gen[i] = g
-                tt = tb[n]
-                tb[n] = tb[i]
-                tb[i] = tt
-            n += 1
-        else:
-            rest = max(rest, min(tb[i], bound))
-    return n, rest

@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from smcmc.kernels.measurement import grad_term, log_term, row_log_term
+from smcmc.kernels.measurement import grad_term, log_term
 
 #: Range-bound modes (:func:`range_bound`).
 BOUND_TAYLOR, BOUND_DATA_FREE, BOUND_TIGHTER = 0, 1, 2
@@ -365,73 +365,3 @@ def look_schedule(m: int, first: int, gamma: float, delta: float, p: float):
         s = min(m, max(s + 1, int(math.ceil(gamma * s))))  # noqa: RUF046
     return ends[:n], logs[:n]
 
-
-@njit(cache=True)
-def decide_packed(
-    rec, pts: np.ndarray, coef: np.ndarray, q: Decision, sched: Schedule,
-    ws: SubsampleWork, use_cache: bool, rng,
-) -> Verdict:
-    """One subsampled decision, as :func:`decide`, on packed points with any-order proxies.
-
-    The residual of point ``i`` is ``r_i = l_i(x*) - l_i(x) - P_i . coef`` (see
-    :mod:`smcmc.kernels.proxy`); the decision is ``mean_i r_i + q.proxy_mean > q.psi``. The
-    current state's cached terms live in column ``CACHED`` of ``pts``, valid where
-    ``ws.cache_gen[i] == ws.cursor[GEN]``; ``ws.cache_val`` is not used. ``sched`` comes from
-    :func:`look_schedule`.
-
-    Returns
-    -------
-    Verdict
-    """
-    x0, x1, xs0, xs1 = q.x0, q.x1, q.xs0, q.xs1
-    psi, rng_bound, proxy_mean = q.psi, q.rng_bound, q.proxy_mean
-    ends, logs = sched.ends, sched.logs
-    perm, ubuf, cursor = ws.perm, ws.uniforms, ws.cursor
-    cache_gen, prop_buf, rbuf = ws.cache_gen, ws.prop_buf, ws.rbuf
-    gen = cursor[GEN]
-    m = pts.shape[0]
-    s = 0
-    w = 0
-    mean = 0.0
-    m2 = 0.0
-    evaluations = 0
-    c0, c1, c2, c3, c4 = coef[0], coef[1], coef[2], coef[3], coef[4]
-    while True:
-        b = ends[w]
-        bsum = 0.0
-        # The draw and the residual are written out here as in :func:`decide`, not shared
-        # through inline helpers: with the helpers the fast variant ran 30 % slower at 2500
-        # points (1.27 against 0.96 ms a scan, measured).
-        for t in range(s, b):
-            if cursor[UPOS] == ubuf.shape[0]:
-                ubuf[:] = rng.random(ubuf.shape[0])
-                cursor[UPOS] = 0
-            j = t + int(ubuf[cursor[UPOS]] * (m - t))
-            cursor[UPOS] += 1
-            i = perm[j]
-            perm[j] = perm[t]
-            perm[t] = i
-            row = pts[i]
-            lp = row_log_term(rec, row, row[0] - xs0, row[1] - xs1)
-            evaluations += 1
-            if use_cache and cache_gen[i] == gen:
-                lc = row[7]
-            else:
-                lc = row_log_term(rec, row, row[0] - x0, row[1] - x1)
-                evaluations += 1
-                if use_cache:
-                    row[7] = lc
-                    cache_gen[i] = gen
-            prop_buf[t] = lp
-            r = lp - lc - (row[2] * c0 + row[3] * c1 + row[4] * c2 + row[5] * c3 + row[6] * c4)
-            rbuf[t] = r
-            bsum += r
-        mean, m2 = merge_batch(rbuf, s, b, bsum, mean, m2)
-        s = b
-        var = max(m2 / s, 0.0)
-        lg = logs[w]
-        w += 1
-        c = math.sqrt(2.0 * var * lg / s) + 3.0 * rng_bound * lg / s
-        gap = mean + proxy_mean - psi
-        if abs(gap) >= c or s == m:
-            return Verdict(gap > 0.0, s, w, evaluations)

@@ -67,9 +67,9 @@ def n_targets_of(model: TrackingModel) -> int:
     return int(getattr(model.measurement, "n_targets", 1))
 
 
-def on_k_target_kernels(model: TrackingModel) -> bool:
-    """Whether the screened samplers run ``model`` on the K-target kernels: its measurement
-    model is a K-target one (any ``K``, one included)."""
+def is_k_target_model(model: TrackingModel) -> bool:
+    """Whether ``model``'s measurement model is a K-target one (any ``K``, one included), whose
+    prior and particles are per target; the paper's variant has no kernel for it."""
     return hasattr(model.measurement, "n_targets")
 
 

@@ -1,16 +1,19 @@
-"""The runners of several targets: the standard sampler and exact delayed acceptance on the
-multi-target kernels (:mod:`smcmc.kernels.multitarget`, :mod:`smcmc.kernels.multidelayed`), with
-the spatial index and the move mix as options. One target runs here too when the standard
-sampler uses the index."""
+"""The runner of the superposition kernels (:mod:`smcmc.kernels.multitarget`,
+:mod:`smcmc.kernels.multidelayed`, :mod:`smcmc.kernels.multisubsampled`), which run the
+standard sampler, exact delayed acceptance and the fast sampler for any number of targets, one
+included, with the spatial index, the move mix and the screen's guard as options."""
 
 from __future__ import annotations
-
-import dataclasses
 
 import numpy as np
 
 from smcmc.filters.common import ChainStepper, chain_settings
-from smcmc.kernels.multidelayed import multi_delayed_scan
+from smcmc.kernels.multidelayed import (
+    GUARD_BIMODAL,
+    GUARD_FEW_POINTS,
+    GUARD_STAGE2,
+    multi_delayed_scan,
+)
 from smcmc.kernels.multisubsampled import SubConfig, multi_subsampled_scan
 from smcmc.kernels.multitarget import (
     MIXES,
@@ -18,22 +21,16 @@ from smcmc.kernels.multitarget import (
     multi_standard_scan,
     target_moves,
 )
-from smcmc.models.superposition import targets_record
+from smcmc.models.superposition import indexable, targets_record
 from smcmc.options import Option
-from smcmc.tracking.problem import on_k_target_kernels
 
 INDEX = Option(
     "index", "bool", True,
     "spatial index: a move visits only the points within the cut-off of the moved target's "
     "current or proposed position, beyond which no term changes by more than the sum's "
     "rounding (the decisions of the full sums); False sums over every point, as does a "
-    "measurement model of your own (the index knows uniform clutter, clutter maps and several "
-    "targets)",
-)
-#: The screened samplers' index option: with one target the screen's own exactly summed stratum
-#: and far-point shortcut serve the correction; the index applies to the multi-target kernels.
-MULTI_INDEX = dataclasses.replace(
-    INDEX, help="with several targets: " + INDEX.help, scope="k-target"
+    "measurement model of your own with the standard sampler (the index knows uniform "
+    "clutter, clutter maps and several targets)",
 )
 MOVES = Option(
     "moves", "choice", "per-target",
@@ -42,14 +39,35 @@ MOVES = Option(
     "'joint' (all-block draws from the stored joint particles and refinements)",
     choices=MIXES, scope="several",
 )
+GUARD = Option(
+    "guard", "float", 0.5,
+    "switch a target's screen off for the scan (exact MH for its moves) when its mode "
+    "explains fewer than 10 points, or from mid burn-in on when its second stage accepted less "
+    "than this fraction of the moves that passed the screen in the first half of burn-in "
+    "(0: never)",
+    range="unit", metavar="G",
+)
 
 
-class MultiStepper(ChainStepper):
-    """The standard sampler (``delayed=False``), exact delayed acceptance (``delayed``) or the
-    fast sampler (``subsample``: the screen with subsampled second stages) on the multi-target
-    kernels; options ``proposal_cov``, ``index``, ``moves`` and the screen's and subsampling's.
-    A scan's :class:`~smcmc.kernels.targets.Targets` record (the index's cut-offs depend on the
-    scan) is built in the step."""
+def require_superposition(setup, method: str) -> None:
+    """``ValueError`` unless the superposition kernels compute ``setup``'s likelihood: the
+    screened samplers have no kernel for a measurement model of one's own."""
+    meas = setup.model.measurement
+    if not indexable(meas):
+        raise ValueError(
+            f"method={method!r} runs on the superposition kernels (uniform clutter, clutter "
+            f"maps, K targets), which do not compute {type(meas).__name__}: track it with "
+            "method='standard' (index=False), 'subsampled' (variant='paper'), 'laplace' or "
+            "'bootstrap'"
+        )
+
+
+class SuperpositionStepper(ChainStepper):
+    """The standard sampler (``delayed=False``), exact delayed acceptance (``delayed``) or the fast
+    sampler (``subsample``: the screen with subsampled second stages) on the superposition kernels,
+    one target as ``K = 1``; options ``proposal_cov``, ``index``, ``moves`` and the screen's and
+    subsampling's. A scan's :class:`~smcmc.kernels.targets.Targets` record (the index's cut-offs
+    depend on the scan) is built in the step."""
 
     def __init__(self, setup, n_iter: int, n_burn: int, opts: dict, delayed: bool,
                  subsample: bool = False) -> None:
@@ -98,8 +116,9 @@ class MultiStepper(ChainStepper):
                 "screen_pass_fraction": float(screened / (n_iter * len(outs) * len(moves))),
                 "stage2_acceptance": float(c["screen_accepted"].sum() / max(screened, 1)),
                 "guard": {
-                    "few_target_points": int(np.count_nonzero(guarded == 1)),
-                    "second_stage_acceptance": int(np.count_nonzero(guarded == 2)),
+                    "bimodal": int(np.count_nonzero(guarded == GUARD_BIMODAL)),
+                    "few_target_points": int(np.count_nonzero(guarded == GUARD_FEW_POINTS)),
+                    "second_stage_acceptance": int(np.count_nonzero(guarded == GUARD_STAGE2)),
                     "target_scans": int(guarded.size),
                 },
             }
@@ -143,9 +162,4 @@ def _subsample_summary(c: dict, screened: int, audit: bool) -> dict:
             "disagreement_fraction": float(disagree / max(n_sub, 1)),
         }
     return out
-
-
-def is_multi(problem) -> bool:
-    """Whether the problem's (or setup's) model is a multi-target one (any ``K``)."""
-    return on_k_target_kernels(problem.model)
 
