@@ -137,10 +137,10 @@ def _ascend(
 
 
 @njit(inline="always")
-def block_sum(counts: np.ndarray, sx: np.ndarray, sy: np.ndarray, c0: int,
-              c1: int) -> tuple[int, float, float]:
-    """The points of the 3x3 block of cells around ``(c0, c1)`` and their coordinates' sums."""
-    n = 0
+def block_sum(counts: np.ndarray, sx: np.ndarray, sy: np.ndarray, c0: int, c1: int) -> tuple:
+    """The points (or weights) of the 3x3 block of cells around ``(c0, c1)`` and their
+    coordinates' sums."""
+    n = counts[c0, c1] * 0
     bx = by = 0.0
     for u in range(c0 - 1, c0 + 2):
         for w in range(c1 - 1, c1 + 2):

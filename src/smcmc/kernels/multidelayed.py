@@ -69,8 +69,9 @@ GUARD_MIN_TARGET = 10.0
 #: A second local mode of a target's position within this many nats of Laplace mass (a
 #: thousandth of the mode's) makes its posterior bimodal for the guard.
 BIMODAL_GAP = 6.9
-#: The second ascent starts at the densest block of at least this many points within this many
-#: sds of the target's predictive (the gate), on at most this many cells a side.
+#: The second ascent starts at the densest block of at least this many points the target does
+#: not explain within this many sds of its predictive (the gate), on at most this many cells a
+#: side (:func:`_densest_block`).
 MIN_BLOCK_POINTS, GATE_SDS, MAX_CELLS_PER_AXIS = 3, 5.0, 64
 #: Why a target's screen is off (``guarded``): too few points at its mode, its second stage's
 #: acceptance at mid burn-in, a second mode.
@@ -305,11 +306,13 @@ def eigenvalues(a: float, b: float, c: float) -> tuple[float, float]:
 @njit(inline="always")
 def _densest_block(rec: Targets, grid, cache: Cache, t: int, pred: tuple, a0: float,
                    a1: float) -> tuple:
-    """The mean of the points in the densest 3x3 block of cells within :data:`GATE_SDS` sds of
-    target ``t``'s predictive ``pred`` (its position's, widened by ``Sigma_t``) whose mean lies
-    more than two measurement sds from the mode ``(a0, a1)`` (a block nearer is the mode's own);
-    cells as wide as ``Sigma_t``'s largest sd (coarser past :data:`MAX_CELLS_PER_AXIS` a side).
-    Returns ``(n, x, y)``, ``n = 0`` when there is no such block."""
+    """The densest 3x3 block of cells, within :data:`GATE_SDS` sds of target ``t``'s predictive
+    ``pred`` (its position's, widened by ``Sigma_t``), of the points target ``t`` at its mode
+    ``(a0, a1)`` does not explain: each point counts ``1 - w_it`` (the cache's state), so the
+    mode's own points count for nearly nothing and clutter or another cluster in full. Blocks
+    within two measurement sds of the mode are the mode's own. Cells are as wide as
+    ``Sigma_t``'s largest sd (coarser past :data:`MAX_CELLS_PER_AXIS` a side). Returns ``(n, x,
+    y)``: the block's weighted count and weighted mean (``n = 0``: no such block)."""
     m0, m1, v00, v01, v11 = pred
     vdet = v00 * v11 - v01 * v01
     p00, p01, p11 = rec.prec[t, 0], rec.prec[t, 1], rec.prec[t, 2]
@@ -329,7 +332,7 @@ def _densest_block(rec: Targets, grid, cache: Cache, t: int, pred: tuple, a0: fl
     n0 = int(math.ceil(2.0 * half0 / width))  # noqa: RUF046 (numba's ceil types as float)
     n1 = int(math.ceil(2.0 * half1 / width))  # noqa: RUF046
     lo0, lo1 = m0 - half0, m1 - half1
-    counts = np.zeros((n0 + 2, n1 + 2), dtype=np.int64)
+    counts = np.zeros((n0 + 2, n1 + 2))
     sx = np.zeros((n0 + 2, n1 + 2))
     sy = np.zeros((n0 + 2, n1 + 2))
     g2 = GATE_SDS * GATE_SDS
@@ -344,13 +347,15 @@ def _densest_block(rec: Targets, grid, cache: Cache, t: int, pred: tuple, a0: fl
                     continue
                 c0 = min(max(int((zx - lo0) / width), 0), n0 - 1) + 1
                 c1 = min(max(int((zy - lo1) / width), 0), n1 - 1) + 1
-                counts[c0, c1] += 1
-                sx[c0, c1] += zx
-                sy[c0, c1] += zy
-    best, bx, by = 0, 0.0, 0.0
+                # No intensity at all (no clutter, every share underflowed): unexplained.
+                r = 1.0 - cache.u[t, p] / cache.s[p] if cache.s[p] > 0.0 else 1.0
+                counts[c0, c1] += r
+                sx[c0, c1] += r * zx
+                sy[c0, c1] += r * zy
+    best, bx, by = 0.0, 0.0, 0.0
     for c0 in range(1, n0 + 1):
         for c1 in range(1, n1 + 1):
-            if counts[c0, c1] == 0:
+            if counts[c0, c1] == 0.0:
                 continue
             n, ax, ay = block_sum(counts, sx, sy, c0, c1)
             e0, e1 = ax / n - a0, ay / n - a1
