@@ -29,7 +29,7 @@ from smcmc.data.presets import preset
 CASES: tuple[tuple[str, dict[str, Any], dict[str, Any]], ...] = (
     ("standard", {}, {"method": "standard"}),
     ("fast", {}, {"method": "subsampled", "audit": True}),
-    ("fast-order1", {}, {"method": "subsampled", "order": 1, "delayed": False}),
+    ("fast-nostrata", {}, {"method": "subsampled", "strata": False}),
     ("fast-lowrate", {"lambda_target": 5.0}, {"method": "subsampled"}),
     ("fast-manoeuvre", {"sigma_x": 2.0}, {"method": "subsampled"}),
     ("paper", {}, {"method": "subsampled", "variant": "paper", "audit": True}),
