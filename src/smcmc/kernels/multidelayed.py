@@ -322,11 +322,11 @@ def _densest_block(rec: Targets, grid, cache: Cache, t: int, pred: tuple, a0: fl
     s11 = v00 / vdet + p00 / pdet
     det = s00 * s11 - s01 * s01
     if not det > 0.0:
-        return 0, 0.0, 0.0
+        return 0.0, 0.0, 0.0
     j00, j01, j11 = s11 / det, -s01 / det, s00 / det
     half0, half1 = GATE_SDS * math.sqrt(s00), GATE_SDS * math.sqrt(s11)
     if not (math.isfinite(half0) and math.isfinite(half1)):
-        return 0, 0.0, 0.0
+        return 0.0, 0.0, 0.0
     lam_min, _ = eigenvalues(p00, p01, p11)  # of Sigma_t^-1: 1 / Sigma_t's largest variance
     width = max(1.0 / math.sqrt(lam_min), 2.0 * max(half0, half1) / MAX_CELLS_PER_AXIS)
     n0 = int(math.ceil(2.0 * half0 / width))  # noqa: RUF046 (numba's ceil types as float)
@@ -392,9 +392,10 @@ def _log_mass(rec: Targets, grid, cache: Cache, pos: np.ndarray, t: int, pred: t
 def second_mode(rec: Targets, grid, cache: Cache, prev: np.ndarray, motion: Motion,
                 pos: np.ndarray, t: int, tol: float) -> tuple[float, int]:
     """Look for a second local mode of target ``t``'s position given the others, away from its
-    mode ``pos[t]`` (:func:`mode_search`): an ascent from the densest block of points in its
-    gate more than two measurement sds from the mode (:func:`_densest_block`).
-    The mode of the larger Laplace mass becomes ``pos[t]`` (the cache following). Returns the
+    mode ``pos[t]`` (:func:`mode_search`): an ascent from the densest block of the points in its
+    gate that it does not explain, more than two measurement sds from the mode
+    (:func:`_densest_block`). The mode of the larger Laplace mass becomes ``pos[t]`` (the cache
+    following). Returns the
     log Laplace mass of the mode less that of the other (``inf``: none found) and the points
     visited."""
     k = pos.shape[0]
