@@ -80,7 +80,7 @@ def _decide(model, pts, x, xs, psi, e, bound=ks.BOUND_TAYLOR, seed=0):
     )
     proxy_mean = (gstat[0] * (xs[0] - x[0]) + gstat[1] * (xs[1] - x[1])) / m
     q = ks.Decision(x[0], x[1], xs[0], xs[1], psi, r, proxy_mean)
-    ws = ks.subsample_work(m, False, 64)
+    ws = ks.subsample_work(m, 64)
     acc, s, w, _ = ks.decide(
         theta, zx, zy, gx, gy, q, ks.Stopping(0.1, 1.2, 2.0), ws, True,
         np.random.default_rng(seed),

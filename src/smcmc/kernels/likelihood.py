@@ -169,8 +169,10 @@ def mixture_expansion(
 @njit(inline="always")
 def mixture_point_bound(d: float, rho: float, scale: float, log_kappa: float) -> float:
     """The third-derivative bound of a point at whitened distance ``d`` from ``e``, over every
-    position within whitened distance ``rho`` of ``e`` (``log_kappa = log(c / a)``; see
-    :func:`smcmc.kernels.proxy.point_bounds`)."""
+    position within whitened distance ``rho`` of ``e`` (``log_kappa = log(c / a)``): with the
+    point's ``r_lo, r_hi = d -+ rho``, ``|tau (3 - (1 - 2w) tau^2)| <= 3 r + r^3`` and
+    ``w (1 - w) <= min(w, 1 - w)``, ``w`` decreasing in ``r``, so ``T_i = lam_max^{3/2}
+    min(w(r_lo), 1 - w(r_hi)) (3 r_hi + r_hi^3)`` (the fast sampler's strata)."""
     lo = max(d - rho, 0.0)
     hi = d + rho
     w_lo = 1.0 / (1.0 + math.exp(min(log_kappa + 0.5 * lo * lo, 700.0)))

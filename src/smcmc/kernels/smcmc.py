@@ -204,7 +204,7 @@ def subsampled_scan(
     disagreements = np.zeros(n_moves, dtype=np.int64)
     evaluations = 0
     gradient_evaluations = 0
-    ws = subsample_work(m, False)
+    ws = subsample_work(m)
     perm, cache_val, cache_gen, prop_buf = ws.perm, ws.cache_val, ws.cache_gen, ws.prop_buf
     rule = Stopping(delta, gamma, p)
     gx = np.empty(m)

@@ -56,8 +56,7 @@ class SubsampleWork(NamedTuple):
         ``cursor[UPOS]``: the next unread position of :attr:`uniforms` (``B`` when a refill is
         due); ``cursor[GEN]``: the cache generation, see :attr:`cache_gen`.
     cache_val : (M,) float64
-        Cached terms ``l_i(x)`` of the current state (:func:`decide`; :func:`decide_packed`
-        keeps them in a column of the packed points and leaves this empty).
+        Cached terms ``l_i(x)`` of the current state (:func:`decide`).
     cache_gen : (M,) int64
         ``cache_gen[i] == cursor[GEN]`` where the cached term of point ``i`` is valid.
     prop_buf : (M,) float64
@@ -156,15 +155,13 @@ class Verdict(NamedTuple):
 
 
 @njit(cache=True)
-def subsample_work(m: int, packed: bool, block: int = UNIFORM_BLOCK) -> SubsampleWork:
+def subsample_work(m: int, block: int = UNIFORM_BLOCK) -> SubsampleWork:
     """A fresh :class:`SubsampleWork` for ``m`` points: identity permutation, an empty uniform
-    buffer (refilled at the first draw), every cached term invalid. ``packed``: the cached terms
-    live in the packed points (:func:`decide_packed`), so :attr:`~SubsampleWork.cache_val` is
-    left empty."""
+    buffer (refilled at the first draw), every cached term invalid."""
     cursor = np.zeros(2, dtype=np.int64)
     cursor[UPOS] = block
     return SubsampleWork(
-        np.arange(m), np.empty(block), cursor, np.empty(0 if packed else m),
+        np.arange(m), np.empty(block), cursor, np.empty(m),
         np.full(m, -1, dtype=np.int64), np.empty(m), np.empty(m),
     )
 
