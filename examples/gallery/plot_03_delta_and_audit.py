@@ -9,7 +9,8 @@ decision a second time on the full data and counts the disagreements, without co
 work as cost: it measures the price of a ``delta`` on your data.
 
 The paper's variant (first-order proxies, Algorithms 2 and 3 as published) and the fast default
-(a second-order screen, delayed acceptance, subsampled corrections with strata) on the same short scenario.
+(a second-order screen, delayed acceptance, subsampled corrections with strata) on the same
+short scenario.
 """
 
 import matplotlib.pyplot as plt
