@@ -521,3 +521,113 @@ def test_cli_refuses_fields_a_map_fixes_and_map_archives(map_files, tmp_path):
     assert _run(["simulate", "--n-steps", "2", "--out", str(archive)])[0] == 0
     _assert_error(["track", "--scans", str(archive), "--clutter-map", good, "--no-progress"],
                   "--clutter-map", "cannot be combined with the scenario archive")
+
+
+# --- a clutter intensity of one's own --------------------------------------------------------
+
+
+class _Through:
+    """A map seen only through the three members of the protocol."""
+
+    def __init__(self, cmap: ClutterMap) -> None:
+        self._map = cmap
+        self.c_min, self.c_max = cmap.c_min, cmap.c_max
+
+    def evaluate(self, x, y):
+        return self._map.evaluate(x, y)
+
+
+class _Radial:
+    """``c(z) = c0 (1 + |z|^2 / s^2)`` capped at ``c_max``: no grid, evaluated exactly."""
+
+    c_min, c_max = 0.01, 0.05
+
+    def evaluate(self, x, y):
+        return np.minimum(0.01 * (1.0 + (x * x + y * y) / 900.0), self.c_max)
+
+
+class _Broken:
+    def __init__(self, value, c_min=0.01, c_max=0.05, shape=None):
+        self.value, self.c_min, self.c_max, self.shape = value, c_min, c_max, shape
+
+    def evaluate(self, x, y):
+        return np.full(self.shape or np.shape(x), self.value)
+
+
+@pytest.mark.parametrize("kwargs", BIT_CASES, ids=lambda k: "-".join(map(str, k.values())))
+def test_an_intensity_of_ones_own_tracks_bit_for_bit_like_the_map_it_reads(uniform_pair,
+                                                                           kwargs):
+    """The likelihoods ask a clutter intensity for its values and its range only: a map behind
+    the protocol gives the map's own numbers, in every method."""
+    _, sc_map = uniform_pair
+    meas = sc_map.model.measurement
+    own = MappedClutterLikelihood(meas.lambda_target, _Through(meas.clutter_map), meas.meas_cov)
+    sc_own = dataclasses.replace(sc_map, model=TrackingModel(sc_map.model.motion, own))
+    a = smcmc.track(sc_map, seed=5, n_iter=150, n_burn=30, **kwargs)
+    b = smcmc.track(sc_own, seed=5, n_iter=150, n_burn=30, **kwargs)
+    assert a.estimates.tobytes() == b.estimates.tobytes()
+    assert a.covariances.tobytes() == b.covariances.tobytes()
+    assert own.hessian_bound == meas.hessian_bound
+    assert math.isnan(own.lambda_clutter) and math.isnan(own.clutter_area)
+
+
+def test_an_intensity_of_ones_own_reaches_k_targets_and_the_index():
+    from smcmc.data.presets import preset
+    from smcmc.models import MultiTargetLikelihood
+
+    sc = smcmc.simulate(preset("parallel", n_targets=2, n_steps=3, lambda_target=60.0,
+                               lambda_clutter=300.0), seed=2)
+    meas = sc.model.measurement
+    own = MultiTargetLikelihood(meas.lambda_targets, meas.meas_covs, clutter_map=_Radial())
+    sc_own = dataclasses.replace(sc, model=TrackingModel(sc.model.motion, own))
+    pts = np.concatenate(sc.scans)
+    c = own.clutter_at(pts[:, 0], pts[:, 1])
+    np.testing.assert_array_equal(c, _Radial().evaluate(pts[:, 0], pts[:, 1]))
+    for method in ("standard", "delayed", "subsampled"):
+        res = smcmc.track(sc_own, method=method, seed=1, n_iter=120, n_burn=30)
+        assert res.estimates.shape == (3, 2, 4) and np.all(np.isfinite(res.estimates))
+        # 60 points a scan around each target against ~0.02 clutter per unit area: each target
+        # is held, its error a fraction of Sigma's 1 sd, far below a lost track's several sd.
+        assert res.mean_rmse < 1.0
+
+
+@pytest.mark.parametrize(
+    ("intensity", "fragment"),
+    [
+        (object(), "clutter_map must be a ClutterMap or a clutter intensity"),
+        (_Broken(0.02, c_min=0.0), r"clutter_map: its range must be finite with 0 < c_min"),
+        (_Broken(0.02, c_min=0.05, c_max=0.01), r"0 < c_min <= c_max"),
+        (_Broken(0.02, c_max=math.inf), r"its range must be finite"),
+        (_Broken(0.02, c_min="low"), r"c_min and c_max must be numbers"),
+    ],
+)
+def test_a_bad_intensity_is_refused_naming_the_parameter(intensity, fragment):
+    with pytest.raises(ValueError, match=fragment):
+        MappedClutterLikelihood(20.0, intensity)
+
+
+@pytest.mark.parametrize(
+    ("intensity", "fragment"),
+    [
+        (_Broken(0.2), r"clutter_map: evaluate returned 0.2 at .* outside its range"),
+        (_Broken(math.nan), r"clutter_map: evaluate returned nan"),
+        (_Broken(0.02, shape=(3,)), r"clutter_map: evaluate returned shape \(3,\)"),
+    ],
+)
+def test_an_intensity_outside_its_range_is_refused_when_the_scan_is_loaded(intensity, fragment):
+    sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=2, lambda_target=20.0,
+                                             lambda_clutter=80.0), seed=0)
+    model = TrackingModel(measurement=MappedClutterLikelihood(20.0, intensity))
+    with pytest.raises(ValueError, match=fragment):
+        smcmc.track(scans=sc.scans, model=model, prior_mean=sc.prior_mean,
+                    prior_cov=sc.prior_cov, n_iter=10, n_burn=2)
+
+
+def test_a_checkpoint_refuses_an_intensity_it_cannot_store(tmp_path):
+    sc = smcmc.simulate(smcmc.ScenarioConfig(n_steps=2, lambda_target=20.0,
+                                             lambda_clutter=80.0), seed=0)
+    model = TrackingModel(measurement=MappedClutterLikelihood(20.0, _Radial()))
+    tracker = smcmc.Tracker(model, sc.prior_mean, sc.prior_cov, seed=1, n_iter=20, n_burn=5)
+    tracker.update(sc.scans[0])
+    with pytest.raises(ValueError, match=r"a checkpoint stores clutter maps.*_Radial"):
+        tracker.save(tmp_path / "t.ckpt")

@@ -65,6 +65,13 @@ twice = TrackingModel(motion=sc.model.motion, measurement=PoissonClutterLikeliho
 z, pos = sc.scans[1], sc.truth[1]
 kw = dict(prior_mean=sc.prior_mean, prior_cov=sc.prior_cov, method="standard", seed=1,
           n_iter=60, n_burn=10)
+refused = {}
+for method, extra in (("standard", {}), ("delayed", {}), ("subsampled", {})):
+    try:
+        smcmc.track(scans=sc.scans, model=model, **{**kw, "method": method, **extra})
+    except ValueError as err:
+        refused[method] = str(err)
+kw["index"] = False
 a = smcmc.track(scans=sc.scans, model=model, **kw)
 b = smcmc.track(scans=[np.vstack([s, s]) for s in sc.scans], model=twice, **kw)
 print(json.dumps({
@@ -72,6 +79,7 @@ print(json.dumps({
     "gradients": bool(np.array_equal(model.gradients(z, pos), 2.0 * twice.gradients(z, pos))),
     "sum": model.log_likelihood(z, pos) == 2.0 * twice.log_likelihood(z, pos),
     "estimates": float(np.abs(a.estimates - b.estimates).max()),
+    "refused": refused,
 }))
 """
 
@@ -105,6 +113,11 @@ def test_a_new_model_is_one_module_and_reaches_the_samplers(numba_test_cache):
                          text=True, check=True, timeout=600)
     got = json.loads(out.stdout.strip().splitlines()[-1])
     assert got["terms"] and got["gradients"] and got["sum"]
+    # The index and the screened samplers rest on the superposition likelihood: a model with
+    # formulas of its own is refused by name, never run silently without them.
+    assert got["refused"]["standard"].startswith("index: ")
+    assert "superposition kernels" in got["refused"]["delayed"]
+    assert "superposition kernels" in got["refused"]["subsampled"]
     # Same proposals and decisions: equal up to the sums' rounding, or far apart if one flipped.
     assert got["estimates"] < 1e-9
 

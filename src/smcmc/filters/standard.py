@@ -1,8 +1,8 @@
 """``method="standard"``: sequential MCMC on the full data (paper, Algorithm 1), for any number
 of targets the moves of Septier et al. (2009) on cached intensities, with the spatial index
 (option ``index``; :mod:`smcmc.filters.superposition`); one target without the index, and a
-measurement model of one's own, run Algorithm 1 on every point through the measurement
-interface."""
+measurement model with kernel formulas of its own (``index=False`` required), run Algorithm 1
+on every point through the measurement interface."""
 
 from __future__ import annotations
 
@@ -48,8 +48,15 @@ class StandardStepper(ChainStepper):
     "spatial index",
 )
 def _standard(setup, n_iter: int, n_burn: int, opts: dict):
-    if is_k_target_model(setup.model) or (opts["index"] and indexable(setup.model.measurement)):
+    meas = setup.model.measurement
+    if is_k_target_model(setup.model) or (opts["index"] and indexable(meas)):
         return SuperpositionStepper(setup, n_iter, n_burn, opts, delayed=False)
+    if opts["index"]:
+        raise ValueError(
+            f"index: the spatial index rests on the superposition likelihood (uniform clutter, "
+            f"clutter maps or a clutter intensity of one's own, K targets), not on the formulas "
+            f"of {type(meas).__name__}: pass index=False to sum over every point"
+        )
     # One target on every point (index=False), or a measurement model of one's own, whose
     # formulas only the measurement interface reaches: Algorithm 1 as the paper states it, the
     # full-data reference. On every point it is 6x faster than the superposition kernel

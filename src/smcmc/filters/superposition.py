@@ -28,9 +28,9 @@ INDEX = Option(
     "index", "bool", True,
     "spatial index: a move visits only the points within the cut-off of the moved target's "
     "current or proposed position, beyond which no term changes by more than the sum's "
-    "rounding (the decisions of the full sums); False sums over every point, as does a "
-    "measurement model of your own with the standard sampler (the index knows uniform "
-    "clutter, clutter maps and several targets)",
+    "rounding (the decisions of the full sums); False sums over every point. The index knows "
+    "uniform clutter, clutter maps, clutter intensities of one's own and several targets; a "
+    "measurement model with kernel formulas of its own needs False",
 )
 MOVES = Option(
     "moves", "choice", "per-target",
@@ -56,7 +56,8 @@ def require_superposition(setup, method: str) -> None:
     if not indexable(meas):
         raise ValueError(
             f"method={method!r} runs on the superposition kernels (uniform clutter, clutter "
-            f"maps, K targets), which do not compute {type(meas).__name__}: track it with "
+            f"maps or intensities, K targets), which do not compute {type(meas).__name__}: "
+            "track it with "
             "method='standard' (index=False), 'subsampled' (variant='paper'), 'laplace' or "
             "'bootstrap'"
         )

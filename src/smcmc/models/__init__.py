@@ -8,7 +8,8 @@ through the record a measurement model builds for each scan.
   (:class:`PoissonClutterLikelihood`) and its bounds ``Y`` and ``T``, the measurement-model
   protocol and registry, and :class:`TrackingModel`;
 - :mod:`smcmc.models.clutter_map`: a clutter intensity that varies in space
-  (:class:`ClutterMap`) and the likelihood that uses one (:class:`MappedClutterLikelihood`);
+  (:class:`ClutterMap`, or one's own :class:`ClutterIntensity`) and the likelihood that uses one
+  (:class:`MappedClutterLikelihood`);
 - :mod:`smcmc.models.superposition`: ``K`` targets in clutter, the superposition likelihood
   (:class:`MultiTargetLikelihood`) and its kernel records;
 - :mod:`smcmc.models.superposition_terms`: that likelihood's terms, derivatives and the
@@ -28,12 +29,13 @@ from smcmc.models.base import (
     TrackingModel,
     register_measurement_model,
 )
-from smcmc.models.clutter_map import ClutterMap, MappedClutterLikelihood
+from smcmc.models.clutter_map import ClutterIntensity, ClutterMap, MappedClutterLikelihood
 from smcmc.models.superposition import MultiTargetLikelihood
 
 __all__ = [
     "MEAS_DIM",
     "STATE_DIM",
+    "ClutterIntensity",
     "ClutterMap",
     "ConstantVelocity",
     "MappedClutterLikelihood",

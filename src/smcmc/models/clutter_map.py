@@ -13,6 +13,12 @@ intensity :math:`c(z)`. The map is evaluated once per point when a scan is loade
 (:meth:`MappedClutterLikelihood.scan_record`); the kernels (:mod:`smcmc.kernels.clutter_map`)
 read the per-point values.
 
+Any clutter intensity of one's own (:class:`ClutterIntensity`: ``evaluate``, ``c_min``,
+``c_max``, in Python) takes a map's place, in :class:`MappedClutterLikelihood` and in
+:class:`smcmc.models.MultiTargetLikelihood`, and so reaches every sampler, any number of targets
+and the spatial index: the kernels need its values at the points and the range in which they lie
+(the derivative bounds hold over that range), nothing else.
+
 File formats (:meth:`ClutterMap.from_file`, :meth:`ClutterMap.save`)
 ---------------------------------------------------------------------
 ``.npz``
@@ -32,7 +38,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -50,6 +56,72 @@ KAPPA_GRID = 9
 MAX_CELLS = 1 << 24
 
 _EXTENT_LINE = re.compile(r"^\s*#\s*extent\s*:\s*(.*)$", re.IGNORECASE)
+
+
+@runtime_checkable
+class ClutterIntensity(Protocol):
+    r"""What the likelihoods ask of a clutter intensity :math:`c(z)` (points per scan per unit
+    area): :class:`ClutterMap` is one; a class of one's own with these three members is another.
+
+    ``c_min`` and ``c_max`` bound every value ``evaluate`` returns, ``0 < c_min <= c_max``
+    (finite): the Hessian and third-derivative bounds of the subsampling samplers are taken
+    over that range, and a value outside it is refused when the scan is loaded
+    (:func:`intensity_at`). Optional: ``expected_count`` (:math:`\int c\, dA`) and ``area``,
+    which :attr:`MappedClutterLikelihood.lambda_clutter` and ``clutter_area`` report (NaN
+    without them).
+    """
+
+    @property
+    def c_min(self) -> float: ...
+
+    @property
+    def c_max(self) -> float: ...
+
+    def evaluate(self, x: np.ndarray, y: np.ndarray) -> np.ndarray: ...
+
+
+def check_intensity(name: str, obj: Any) -> ClutterIntensity:
+    """``obj`` if it is a :class:`ClutterIntensity` whose range is finite with ``0 < c_min <=
+    c_max``; ``ValueError`` naming ``name`` otherwise."""
+    if not isinstance(obj, ClutterIntensity) or not callable(getattr(obj, "evaluate", None)):
+        raise ValueError(
+            f"{name} must be a ClutterMap or a clutter intensity with evaluate(x, y), c_min and "
+            f"c_max, got {type(obj).__name__}"
+        )
+    lo, hi = obj.c_min, obj.c_max
+    try:
+        lo, hi = float(lo), float(hi)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: c_min and c_max must be numbers, got {lo!r}, {hi!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
+        raise ValueError(
+            f"{name}: its range must be finite with 0 < c_min <= c_max, got c_min = {lo:g}, "
+            f"c_max = {hi:g} (the bound Y on the terms' Hessians grows without limit as c -> 0)"
+        )
+    return obj
+
+
+def intensity_at(obj: ClutterIntensity, zx: np.ndarray, zy: np.ndarray) -> np.ndarray:
+    """``c(z_i)`` at every point, float64 ``(M,)``, checked: finite and within ``[c_min,
+    c_max]``, or ``ValueError`` naming the first point where it is not (the samplers' bounds
+    rest on that range)."""
+    zx, zy = np.asarray(zx, dtype=float), np.asarray(zy, dtype=float)
+    c = np.ascontiguousarray(obj.evaluate(zx, zy), dtype=np.float64)
+    if c.shape != zx.shape:
+        raise ValueError(
+            f"clutter_map: evaluate returned shape {c.shape} for {zx.size} point(s); it must "
+            "return one intensity per point"
+        )
+    lo, hi = float(obj.c_min), float(obj.c_max)
+    bad = ~((c >= lo) & (c <= hi))
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise ValueError(
+            f"clutter_map: evaluate returned {c[k]:g} at ({zx[k]:g}, {zy[k]:g}), outside its "
+            f"range c_min .. c_max = {lo:g} .. {hi:g} ({int(bad.sum())} point(s) so); widen the "
+            "range or fix evaluate"
+        )
+    return c
 
 
 @dataclass(frozen=True, eq=False)
@@ -381,8 +453,8 @@ class MappedClutterLikelihood:
     ----------
     lambda_target : float
         Mean number of target points per scan, :math:`\lambda_X` (> 0).
-    clutter_map : ClutterMap
-        The clutter intensity :math:`c(z)`.
+    clutter_map : ClutterMap or ClutterIntensity
+        The clutter intensity :math:`c(z)`: a map, or any :class:`ClutterIntensity`.
     meas_cov : array_like, shape (2, 2)
         Covariance :math:`\Sigma` of a target point around the position.
 
@@ -396,14 +468,11 @@ class MappedClutterLikelihood:
     """
 
     lambda_target: float
-    clutter_map: ClutterMap
+    clutter_map: ClutterIntensity
     meas_cov: np.ndarray = field(default_factory=lambda: np.eye(2))
 
     def __post_init__(self) -> None:
-        if not isinstance(self.clutter_map, ClutterMap):
-            raise ValueError(
-                f"clutter_map must be a ClutterMap, got {type(self.clutter_map).__name__}"
-            )
+        check_intensity("clutter_map", self.clutter_map)
         # The uniform model validates lambda_target and meas_cov and owns log a and Sigma^-1.
         base = PoissonClutterLikelihood(self.lambda_target, 0.0, 1.0, self.meas_cov)
         object.__setattr__(self, "lambda_target", base.lambda_target)
@@ -423,13 +492,14 @@ class MappedClutterLikelihood:
 
     @property
     def lambda_clutter(self) -> float:
-        r""":math:`\int c\, dA`, the mean clutter count per scan (for code that reads it)."""
-        return self.clutter_map.expected_count
+        r""":math:`\int c\, dA`, the mean clutter count per scan (for code that reads it; NaN
+        for an intensity that does not state it)."""
+        return float(getattr(self.clutter_map, "expected_count", math.nan))
 
     @property
     def clutter_area(self) -> float:
-        """Area of the map's extent."""
-        return self.clutter_map.area
+        """Area of the map's extent (NaN for an intensity that does not state it)."""
+        return float(getattr(self.clutter_map, "area", math.nan))
 
     @property
     def precision(self) -> np.ndarray:
@@ -448,8 +518,9 @@ class MappedClutterLikelihood:
 
     def scan_record(self, zx: np.ndarray, zy: np.ndarray) -> kcm.MappedClutter:
         """The kernels' record for a scan: ``c(z_i)`` and ``log c(z_i)`` of every point, in the
-        scan's order. ``ValueError`` if a point lies outside the map's extent."""
-        c = self.clutter_map.evaluate(np.asarray(zx, dtype=float), np.asarray(zy, dtype=float))
+        scan's order. ``ValueError`` if a point lies outside the map's extent, or an intensity
+        outside its range (:func:`intensity_at`)."""
+        c = intensity_at(self.clutter_map, zx, zy)
         log_c = kcm.log_of_each(c)
         c.setflags(write=False)
         log_c.setflags(write=False)

@@ -23,7 +23,12 @@ import numpy as np
 from smcmc import _validation as v
 from smcmc.kernels import targets as kt
 from smcmc.models.base import MEAS_DIM, PoissonClutterLikelihood, register_measurement_model
-from smcmc.models.clutter_map import ClutterMap, MappedClutterLikelihood
+from smcmc.models.clutter_map import (
+    ClutterIntensity,
+    MappedClutterLikelihood,
+    check_intensity,
+    intensity_at,
+)
 
 
 def per_target(name: str, value, k: int, shape: tuple[int, ...] = ()) -> np.ndarray:
@@ -55,15 +60,16 @@ class MultiTargetLikelihood:
     lambda_clutter, clutter_area : float
         Uniform clutter :math:`c = \lambda_C / A_C` (``lambda_clutter = 0``: none). Ignored
         with a ``clutter_map``.
-    clutter_map : ClutterMap, optional
-        A clutter map :math:`c(z)` instead of the uniform intensity.
+    clutter_map : ClutterMap or ClutterIntensity, optional
+        A clutter map :math:`c(z)`, or any :class:`~smcmc.models.clutter_map.ClutterIntensity`,
+        instead of the uniform intensity.
     """
 
     lambda_targets: np.ndarray
     meas_covs: np.ndarray = field(default_factory=lambda: np.eye(2))
     lambda_clutter: float = 2000.0
     clutter_area: float = 4.0e4
-    clutter_map: ClutterMap | None = None
+    clutter_map: ClutterIntensity | None = None
 
     def __post_init__(self) -> None:
         lam = np.atleast_1d(np.asarray(self.lambda_targets, dtype=float))
@@ -73,10 +79,8 @@ class MultiTargetLikelihood:
             )
         k = lam.size
         covs = per_target("meas_covs", self.meas_covs, k, (MEAS_DIM, MEAS_DIM))
-        if self.clutter_map is not None and not isinstance(self.clutter_map, ClutterMap):
-            raise ValueError(
-                f"clutter_map must be a ClutterMap, got {type(self.clutter_map).__name__}"
-            )
+        if self.clutter_map is not None:
+            check_intensity("clutter_map", self.clutter_map)
         # One target's uniform model validates its rate, covariance and constants.
         singles = tuple(
             PoissonClutterLikelihood(
@@ -129,9 +133,10 @@ class MultiTargetLikelihood:
         return prec, a, big
 
     def clutter_at(self, zx: np.ndarray, zy: np.ndarray) -> np.ndarray:
-        """``c(z_i)`` at every point; ``ValueError`` for a point outside a clutter map."""
+        """``c(z_i)`` at every point; ``ValueError`` for a point outside a clutter map, or an
+        intensity outside its range (:func:`~smcmc.models.clutter_map.intensity_at`)."""
         if self.clutter_map is not None:
-            return self.clutter_map.evaluate(np.asarray(zx, float), np.asarray(zy, float))
+            return intensity_at(self.clutter_map, zx, zy)
         return np.full(np.shape(zx), self.lambda_clutter / self.clutter_area)
 
     def scan_record(self, zx: np.ndarray, zy: np.ndarray, index: bool = True) -> kt.Targets:

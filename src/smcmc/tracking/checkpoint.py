@@ -85,8 +85,13 @@ def _model_records(model: TrackingModel) -> tuple[dict[str, Any], dict[str, Any]
             f"a checkpoint stores the package's measurement models (uniform clutter, clutter "
             f"maps, several targets); this tracker's is a {type(meas).__name__}"
         )
-    record = model_to_record(model)
     cmap = getattr(meas, "clutter_map", None)
+    if cmap is not None and not isinstance(cmap, ClutterMap):
+        raise ValueError(
+            f"a checkpoint stores clutter maps (ClutterMap); this tracker's clutter intensity is "
+            f"a {type(cmap).__name__}, which has no record"
+        )
+    record = model_to_record(model)
     maprec = None if cmap is None else cmap.to_dict()
     # What is written must read back as the same model, or the numbers would change.
     back = _rebuild(model_from_record(json.loads(json.dumps(record)), "checkpoint"), maprec)
