@@ -39,7 +39,7 @@ import numpy as np
 
 import smcmc
 from smcmc.bench.suite import machine as bench_machine
-from smcmc.kernels.likelihood import loglik_sum  # the uniform model's own loop
+from smcmc.kernels.likelihoods.uniform import loglik_sum  # the uniform model's own loop
 
 SCENARIO_SEED = 1
 TRACK_SEED = 2

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from smcmc.kernels import measurement
+from smcmc.kernels.likelihoods import measurement
 
 
 def directions(n: int) -> np.ndarray:

@@ -1,8 +1,8 @@
 """A toy measurement model, written as a contributor writes a new one: a record, the eight
-functions of :mod:`smcmc.kernels.measurement`, a Python object, and their registration.
+functions of :mod:`smcmc.kernels.likelihoods.measurement`, a Python object, and their registration.
 
 Every term is doubled (each point counted twice). It is imported only by the subprocess of
-``tests/test_measurement.py``, which gives it its own numba cache.
+``tests/kernels/test_measurement.py``, which gives it its own numba cache.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from typing import NamedTuple
 
 from numba import njit
 
-from smcmc.kernels import likelihood as lk
-from smcmc.kernels import measurement
+from smcmc.kernels.likelihoods import measurement
+from smcmc.kernels.likelihoods import uniform as lk
 from smcmc.models import PoissonClutterLikelihood, register_measurement_model
 
 

@@ -268,7 +268,7 @@ def simulation_needs(config, write: str | None = None) -> list[Need]:
 
 
 #: Per point of the largest scan and per target: the multi-target kernels' current and
-#: proposed shares (two float64, :class:`smcmc.kernels.multitarget.Cache`).
+#: proposed shares (two float64, :class:`smcmc.kernels.scans.standard.Cache`).
 MULTI_BYTES_PER_POINT_TARGET = 16.0
 
 

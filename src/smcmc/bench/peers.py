@@ -96,9 +96,9 @@ def scan_log_likelihood(
         Particle positions ``Hx``.
     points : ndarray (M, 2)
         The scan; ``M`` may be 0.
-    rec : the scan's measurement-model record (:mod:`smcmc.kernels.measurement`): its fields
-        ``p00, p01, p11, log_a`` and ``c``, the clutter intensity, one number or one per point
-        (a clutter map's), are read here; the formulas are numpy's.
+    rec : the scan's measurement-model record (:mod:`smcmc.kernels.likelihoods.measurement`)
+        Its fields ``p00, p01, p11, log_a`` and ``c``, the clutter intensity, one number or one
+        per point (a clutter map's), are read here; the formulas are numpy's.
     chunk : int
         At most this many (particle, point) pairs are held at once.
 

@@ -36,7 +36,7 @@ from smcmc import _validation as v
 from smcmc import filters, limits, seeds
 from smcmc.atomic import atomic_write
 from smcmc.data.scenario import ScenarioConfig, simulate
-from smcmc.kernels.measurement import loglik_sum
+from smcmc.kernels.likelihoods.measurement import loglik_sum
 from smcmc.tracking.batch import track
 from smcmc.tracking.result import to_jsonable
 

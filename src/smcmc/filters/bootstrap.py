@@ -6,7 +6,7 @@ import numpy as np
 
 from smcmc.filters.common import StepOut, Stepper
 from smcmc.filters.registry import register
-from smcmc.kernels.pf import bootstrap_scan
+from smcmc.kernels.filters.pf import bootstrap_scan
 from smcmc.models.base import STATE_DIM
 from smcmc.options import Option
 from smcmc.tracking.problem import _motion_matrices, initial_particles, target_blocks
@@ -21,7 +21,7 @@ N_PARTICLES = Option(
 
 
 class BootstrapStepper(Stepper):
-    """One scan of the bootstrap filter (:func:`smcmc.kernels.pf.bootstrap_scan`)."""
+    """One scan of the bootstrap filter (:func:`smcmc.kernels.filters.pf.bootstrap_scan`)."""
 
     def __init__(self, setup, n: int) -> None:
         self.setup, self.model, self.n = setup, setup.model, n

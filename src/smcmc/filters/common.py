@@ -11,7 +11,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from smcmc import seeds
-from smcmc.kernels.moves import Chain, default_moves
+from smcmc.kernels.chain.moves import Chain, default_moves
 from smcmc.models.base import STATE_DIM
 from smcmc.options import Option
 from smcmc.tracking.problem import Problem, _motion_matrices, initial_particles, target_blocks
@@ -41,8 +41,8 @@ def _sample_moments(kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 class ScanInput(NamedTuple):
     """What one scan's step is given: the scan's points as two contiguous columns, the
-    measurement model's kernel record of the scan (:mod:`smcmc.kernels.measurement`, built
-    outside the timed part) and the interval ``T_s`` before it."""
+    measurement model's kernel record of the scan (:mod:`smcmc.kernels.likelihoods.measurement`,
+    built outside the timed part) and the interval ``T_s`` before it."""
 
     zx: np.ndarray
     zy: np.ndarray
@@ -117,7 +117,7 @@ def run_steps(stepper: Stepper, problem: Problem, base, tick) -> dict:
 class ChainStepper(Stepper):
     """The MCMC methods' step: ``kernel(prev, scan, motion, rng)`` runs one scan from the
     particles ``prev`` (the kernels' layout, ``(n, K, 4)``) with the interval's
-    :class:`~smcmc.kernels.moves.Motion` and returns a kernel's result record (a NamedTuple
+    :class:`~smcmc.kernels.chain.moves.Motion` and returns a kernel's result record (a NamedTuple
     with a ``kept`` field); the kept samples become the next scan's particles. The public ones
     are ``(n, 4)`` for one target (a view of the kernels' ``(n, 1, 4)``) and ``(n, K, 4)`` for
     ``K``. Subclasses summarise (:meth:`chain_outputs` stacks the scans)."""
@@ -161,7 +161,7 @@ def stack_counters(records: Sequence) -> dict[str, np.ndarray]:
 
 
 def chain_settings(n_iter: int, n_burn: int, opts: dict, moves: np.ndarray | None = None) -> Chain:
-    """The kernels' :class:`~smcmc.kernels.moves.Chain` record: ``N``, ``N_burn``,
+    """The kernels' :class:`~smcmc.kernels.chain.moves.Chain` record: ``N``, ``N_burn``,
     ``chol(Sigma_q)`` of the refinement proposal (option ``proposal_cov``) and the move list,
     by default Algorithm 1's for one target (a joint draw, then a refinement)."""
     moves = default_moves(1) if moves is None else moves

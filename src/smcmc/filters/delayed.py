@@ -1,6 +1,6 @@
 """``method="delayed"``: exact delayed acceptance: a second-order surrogate of the
 superposition likelihood screens every move, target by target, and the moves it lets through
-pay for the exact ratio on the indexed points (:mod:`smcmc.kernels.multidelayed`); one target
+pay for the exact ratio on the indexed points (:mod:`smcmc.kernels.scans.delayed`); one target
 is ``K = 1``."""
 
 from __future__ import annotations

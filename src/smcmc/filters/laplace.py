@@ -4,8 +4,8 @@ Per scan the filter predicts its Gaussian through the transition, finds the mode
 position's log posterior (the scan's likelihood, paper eq. (genlik), times the Gaussian
 predictive) by line-searched Newton/EM steps, takes the curvature there as the posterior
 precision of the position and carries the velocity along by Gaussian conditioning on the
-prediction (derivation in :mod:`smcmc.kernels.laplace`). A step costs one pass over the ``M_k``
-points, and a scan a few passes, against ``M_k (2N + 1)`` terms for the standard sampler.
+prediction (derivation in :mod:`smcmc.kernels.filters.laplace`). A step costs one pass over the
+``M_k`` points, and a scan a few passes, against ``M_k (2N + 1)`` terms for the standard sampler.
 
 Where the posterior is close to Gaussian (many target points, one mode) it is as accurate as
 sampling; it cannot represent a posterior with several modes (a clutter cluster as dense as
@@ -26,7 +26,7 @@ import numpy as np
 
 from smcmc.filters.common import StepOut, Stepper
 from smcmc.filters.registry import register
-from smcmc.kernels.laplace import (
+from smcmc.kernels.filters.laplace import (
     BIMODAL_GAP,
     INFO_GAP,
     INFO_TARGET,
@@ -59,7 +59,8 @@ class LaplaceScanRecord(NamedTuple):
 
 
 class LaplaceStepper(Stepper):
-    """One scan of the iterated Gaussian filter (:func:`smcmc.kernels.laplace.laplace_scan`).
+    """One scan of the iterated Gaussian filter
+    (:func:`smcmc.kernels.filters.laplace.laplace_scan`).
 
     Deterministic: the seed, ``n_iter`` and ``n_burn`` are not used. ``evaluations`` counts
     ``passes x M_k`` (every term of every pass is computed)."""
@@ -129,5 +130,5 @@ class LaplaceStepper(Stepper):
     "the covariance",
 )
 def _laplace(setup, n_iter: int, n_burn: int, opts: dict) -> LaplaceStepper:
-    """Filter every scan with :func:`smcmc.kernels.laplace.laplace_scan`."""
+    """Filter every scan with :func:`smcmc.kernels.filters.laplace.laplace_scan`."""
     return LaplaceStepper(setup, opts["newton"])

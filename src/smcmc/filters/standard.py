@@ -16,7 +16,7 @@ from smcmc.filters.common import (
 )
 from smcmc.filters.registry import register
 from smcmc.filters.superposition import INDEX, MOVES, SuperpositionStepper
-from smcmc.kernels.smcmc import standard_scan
+from smcmc.kernels.scans.paper import standard_scan
 from smcmc.models.superposition import indexable
 from smcmc.tracking.problem import is_k_target_model
 

@@ -2,7 +2,7 @@
 
 ``variant="fast"`` (default) screens each move with a second-order surrogate of the superposition
 likelihood (delayed acceptance) and decides the correction by subsampling with an exactly summed
-stratum (:mod:`smcmc.kernels.multisubsampled`), for any number of targets, one target as
+stratum (:mod:`smcmc.kernels.scans.fast`), for any number of targets, one target as
 ``K = 1``; ``variant="paper"`` is the paper's Algorithms 2 and 3 exactly, one target.
 """
 
@@ -30,8 +30,8 @@ from smcmc.filters.superposition import (
     SuperpositionStepper,
     require_superposition,
 )
-from smcmc.kernels.smcmc import PaperConfig, subsampled_scan
-from smcmc.kernels.subsample import BOUND_MODES
+from smcmc.kernels.scans.paper import PaperConfig, subsampled_scan
+from smcmc.kernels.subsampling.subsample import BOUND_MODES
 from smcmc.metrics.accuracy import subsample_fraction
 from smcmc.options import Option
 from smcmc.tracking.problem import is_k_target_model
@@ -100,7 +100,7 @@ OPTIONS: tuple[Option, ...] = (
 
 
 class PaperStepper(ChainStepper):
-    """The paper's Algorithms 2 and 3 (:func:`smcmc.kernels.smcmc.subsampled_scan`)."""
+    """The paper's Algorithms 2 and 3 (:func:`smcmc.kernels.scans.paper.subsampled_scan`)."""
 
     def __init__(self, setup, n_iter: int, n_burn: int, kernel, audit: bool) -> None:
         super().__init__(setup, n_iter, n_burn, kernel)

@@ -1,5 +1,5 @@
-"""The runner of the superposition kernels (:mod:`smcmc.kernels.multitarget`,
-:mod:`smcmc.kernels.multidelayed`, :mod:`smcmc.kernels.multisubsampled`), which run the
+"""The runner of the superposition kernels (:mod:`smcmc.kernels.scans.standard`,
+:mod:`smcmc.kernels.scans.delayed`, :mod:`smcmc.kernels.scans.fast`), which run the
 standard sampler, exact delayed acceptance and the fast sampler for any number of targets, one
 included, with the spatial index, the move mix and the screen's guard as options."""
 
@@ -8,14 +8,14 @@ from __future__ import annotations
 import numpy as np
 
 from smcmc.filters.common import ChainStepper, chain_settings
-from smcmc.kernels.multidelayed import (
+from smcmc.kernels.scans.delayed import (
     GUARD_BIMODAL,
     GUARD_FEW_POINTS,
     GUARD_STAGE2,
     multi_delayed_scan,
 )
-from smcmc.kernels.multisubsampled import SubConfig, multi_subsampled_scan
-from smcmc.kernels.multitarget import (
+from smcmc.kernels.scans.fast import SubConfig, multi_subsampled_scan
+from smcmc.kernels.scans.standard import (
     MIXES,
     acceptance_by_kind,
     multi_standard_scan,
@@ -67,8 +67,8 @@ class SuperpositionStepper(ChainStepper):
     """The standard sampler (``delayed=False``), exact delayed acceptance (``delayed``) or the fast
     sampler (``subsample``: the screen with subsampled second stages) on the superposition kernels,
     one target as ``K = 1``; options ``proposal_cov``, ``index``, ``moves`` and the screen's and
-    subsampling's. A scan's :class:`~smcmc.kernels.targets.Targets` record (the index's cut-offs
-    depend on the scan) is built in the step."""
+    subsampling's. A scan's :class:`~smcmc.kernels.likelihoods.targets.Targets` record (the index's
+    cut-offs depend on the scan) is built in the step."""
 
     def __init__(self, setup, n_iter: int, n_burn: int, opts: dict, delayed: bool,
                  subsample: bool = False) -> None:
@@ -144,7 +144,7 @@ class SuperpositionStepper(ChainStepper):
 
 
 def _subsample_summary(c: dict, screened: int, audit: bool) -> dict:
-    """The subsampled second stages of a run (:class:`~smcmc.kernels.multisubsampled.
+    """The subsampled second stages of a run (:class:`~smcmc.kernels.scans.fast.
     MultiSubsampledScan`'s counters summed over the scans)."""
     n_sub = int(c["subsampled"].sum())
     scans = max(len(c["exact_points"]), 1)

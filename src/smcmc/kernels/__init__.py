@@ -1,7 +1,13 @@
 """Compiled kernels: pure functions over arrays and scalars, no Python objects and no I/O.
 
+Grouped by role: :mod:`.likelihoods` (the measurement models and their interface),
+:mod:`.subsampling` (subsampled decisions and proxies), :mod:`.chain` (moves, the spatial
+index, the mode search), :mod:`.scans` (one scan of each sampler) and :mod:`.filters` (the
+Laplace and bootstrap filters).
+
 Importing the package registers every measurement model's kernel module with
-:mod:`smcmc.kernels.measurement`, so that any kernel compiled for a model's record finds it.
+:mod:`smcmc.kernels.likelihoods.measurement`, so that any kernel compiled for a model's record
+finds it.
 """
 
 import warnings
@@ -18,5 +24,5 @@ warnings.filterwarnings(
     "ignore", message=r"variable '(row_)?log_term_v", category=NumbaIRAssumptionWarning
 )
 
-from smcmc.kernels import clutter_map as clutter_map  # noqa: E402  (registers MappedClutter)
-from smcmc.kernels import likelihood as likelihood  # noqa: E402  (registers UniformClutter)
+from smcmc.kernels.likelihoods import clutter_map as clutter_map  # noqa: E402  (registers MappedClutter)
+from smcmc.kernels.likelihoods import uniform as uniform  # noqa: E402  (registers UniformClutter)

@@ -18,8 +18,8 @@ import numpy as np
 from scipy import optimize
 
 from smcmc import _validation as v
-from smcmc.kernels import likelihood as lk
-from smcmc.kernels import terms
+from smcmc.kernels.likelihoods import terms
+from smcmc.kernels.likelihoods import uniform as lk
 
 #: The state is ``[x, y, vx, vy]``; only the position is observed (``H = [I_2 0]``).
 STATE_DIM = 4
@@ -197,7 +197,7 @@ class PoissonClutterLikelihood:
     @cached_property
     def kernel_record(self) -> lk.UniformClutter:
         """The constants as the kernels' record
-        (:class:`~smcmc.kernels.likelihood.UniformClutter`)."""
+        (:class:`~smcmc.kernels.likelihoods.uniform.UniformClutter`)."""
         c = self.clutter_density
         p = self.precision
         log_c = lk.log_of(c) if c > 0 else -math.inf
@@ -378,7 +378,7 @@ def sup_over_radius(log_kappa: float, profile) -> float:
 class MeasurementModel(Protocol):
     """What the filters ask of a measurement model's Python object; the kernels reach its
     formulas through the record that :meth:`scan_record` returns
-    (:mod:`smcmc.kernels.measurement`). Register a new class with
+    (:mod:`smcmc.kernels.likelihoods.measurement`). Register a new class with
     :func:`register_measurement_model`."""
 
     lambda_target: float

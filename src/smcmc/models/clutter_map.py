@@ -10,8 +10,8 @@ likelihood with :math:`c` replaced by :math:`c(z_i)` at each point,
 
 which is Gilholm's Poisson likelihood (eq. (genlik)) for clutter that is a Poisson process of
 intensity :math:`c(z)`. The map is evaluated once per point when a scan is loaded
-(:meth:`MappedClutterLikelihood.scan_record`); the kernels (:mod:`smcmc.kernels.clutter_map`)
-read the per-point values.
+(:meth:`MappedClutterLikelihood.scan_record`); the kernels
+(:mod:`smcmc.kernels.likelihoods.clutter_map`) read the per-point values.
 
 Any clutter intensity of one's own (:class:`ClutterIntensity`: ``evaluate``, ``c_min``,
 ``c_max``, in Python) takes a map's place, in :class:`MappedClutterLikelihood` and in
@@ -45,7 +45,7 @@ import numpy as np
 from smcmc import _validation as v
 from smcmc import limits
 from smcmc.atomic import atomic_write
-from smcmc.kernels import clutter_map as kcm
+from smcmc.kernels.likelihoods import clutter_map as kcm
 from smcmc.models.base import PoissonClutterLikelihood, register_measurement_model
 
 #: Points of the sampled (log kappa) range at which the derivative bounds are evaluated; see

@@ -9,7 +9,7 @@ clutter map. Per point (Gilholm et al. 2005),
 and with the rates known :math:`e^{-\sum_t \lambda_t - \lambda_C}` is a constant. With one
 target this is the paper's eq. (genlik). The derivatives and the one-target bounds are in
 :mod:`smcmc.models.superposition_terms`; the kernels' record is
-:class:`smcmc.kernels.targets.Targets`.
+:class:`smcmc.kernels.likelihoods.targets.Targets`.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from functools import cached_property
 import numpy as np
 
 from smcmc import _validation as v
-from smcmc.kernels import targets as kt
+from smcmc.kernels.likelihoods import targets as kt
 from smcmc.models.base import MEAS_DIM, PoissonClutterLikelihood, register_measurement_model
 from smcmc.models.clutter_map import (
     ClutterIntensity,
@@ -141,8 +141,9 @@ class MultiTargetLikelihood:
 
     def scan_record(self, zx: np.ndarray, zy: np.ndarray, index: bool = True) -> kt.Targets:
         """The kernels' record of a scan. ``index=False``: no cut-off (every share exact, as
-        the full-data sums need); ``True``: the cut-offs of :func:`smcmc.kernels.targets.cutoffs`
-        for this scan's size and smallest clutter intensity."""
+        the full-data sums need); ``True``: the cut-offs of
+        :func:`smcmc.kernels.likelihoods.targets.cutoffs` for this scan's size and smallest
+        clutter intensity."""
         prec, a, big = self._constants
         c = np.ascontiguousarray(self.clutter_at(zx, zy), dtype=float)
         m = c.size
@@ -187,9 +188,9 @@ def indexable(meas) -> bool:
 
 
 def targets_record(meas, zx: np.ndarray, zy: np.ndarray, index: bool) -> kt.Targets:
-    """The :class:`~smcmc.kernels.targets.Targets` record of a scan under ``meas``: its own for
-    a :class:`MultiTargetLikelihood`, and for a one-target model (uniform clutter or a clutter
-    map) that of the same model as one target, so that the multi-target kernels (and their
+    """The :class:`~smcmc.kernels.likelihoods.targets.Targets` record of a scan under ``meas``: its
+    own for a :class:`MultiTargetLikelihood`, and for a one-target model (uniform clutter or a
+    clutter map) that of the same model as one target, so that the multi-target kernels (and their
     index) serve one target too. ``ValueError`` for a model they do not compute
     (:func:`indexable`)."""
     if not indexable(meas):

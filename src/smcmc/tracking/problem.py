@@ -9,7 +9,7 @@ import numpy as np
 from smcmc import _validation as v
 from smcmc import seeds
 from smcmc.data.scenario import Scenario
-from smcmc.kernels.moves import Motion
+from smcmc.kernels.chain.moves import Motion
 from smcmc.models.base import STATE_DIM, TrackingModel
 
 
@@ -24,9 +24,9 @@ class Problem:
     prior_cov: np.ndarray
     dts: np.ndarray
     truth: np.ndarray | None
-    #: The measurement model's kernel record of every scan (:mod:`smcmc.kernels.measurement`),
-    #: built when the scans are loaded so that a per-point constant (a clutter map's ``c_i``)
-    #: is evaluated once and outside the timed run.
+    #: The measurement model's kernel record of every scan
+    #: (:mod:`smcmc.kernels.likelihoods.measurement`), built when the scans are loaded so that a
+    #: per-point constant (a clutter map's ``c_i``) is evaluated once and outside the timed run.
     records: tuple
 
     @property
@@ -43,8 +43,8 @@ class Problem:
         return n_targets_of(self.model)
 
     def motion_matrices(self, k: int) -> Motion:
-        """The kernels' :class:`~smcmc.kernels.moves.Motion` record of the interval before scan
-        ``k`` (0-based): ``A``, ``chol(Q)``, ``Q^{-1}`` and the observation matrix ``H``."""
+        """The kernels' :class:`~smcmc.kernels.chain.moves.Motion` record of the interval before
+        scan ``k`` (0-based): ``A``, ``chol(Q)``, ``Q^{-1}`` and the observation matrix ``H``."""
         return _motion_matrices(self.model, float(self.dts[k]))
 
     def points(self, k: int) -> np.ndarray:
