@@ -61,11 +61,11 @@ TINY_HASHES = (
     "28ffded6a64315a9412231f7d09964384241f69befc42514d0e66a7b65399970",
 )
 ONE_TARGET_COLUMNS = [
-    "acceptance_joint", "acceptance_refine", "coverage50", "coverage90", "est_x", "est_y",
-    "gradient_evaluations", "likelihood_evaluations", "lost", "mean_points", "mean_rmse",
-    "method", "method_name", "n_points", "n_steps", "nees", "nees_mean", "options", "rmse",
-    "run", "seconds", "setting", "setting_index", "study_hash", "subsample_fraction", "truth_x",
-    "truth_y",
+    "acceptance_joint", "acceptance_refine", "coverage50", "coverage90", "ess_position",
+    "ess_velocity", "est_x", "est_y", "gradient_evaluations", "kept", "likelihood_evaluations",
+    "lost", "mean_points", "mean_rmse", "method", "method_name", "n_points", "n_steps", "nees",
+    "nees_mean", "options", "rmse", "run", "seconds", "setting", "setting_index", "study_hash",
+    "subsample_fraction", "truth_x", "truth_y",
 ]
 #: ... and its numbers (the first task: setting "low", run 0, standard).
 TINY_FIRST = {"mean_rmse": 0.43253035201825735, "likelihood_evaluations": 7388}

@@ -219,3 +219,40 @@ def test_overconfident_sampler_fails_the_same_check(standard_runs):
     e, cov = _run_metrics(standard_runs, shrink=9.0)
     assert not _runs_calibrated(e, cov)
     assert e.mean() > 20.0 and cov[:, 1].mean() < 0.5
+
+
+# --- end to end: the fast default at the paper's N ----------------------------------------------
+
+#: The paper's N and N_burn: the guided joint draw mixes in a few iterations, so the default
+#: must be calibrated there, not only at N_ITER.
+PAPER_N, PAPER_BURN = 500, 125
+
+
+@pytest.fixture(scope="module", params=[20.0, 100.0], ids=["target=20", "target=100"])
+def fast_runs(request):
+    """RUNS results of the fast default and of the fast sampler with the paper's joint draw
+    (``draw="prior"``), at the paper's N, on the scenes of :func:`standard_runs`."""
+    config = ScenarioConfig(n_steps=10, lambda_target=request.param, lambda_clutter=200.0)
+    out: dict[str, list] = {"guided": [], "prior": []}
+    for r in range(RUNS):
+        scenario = simulate(config, seed=1000 + r)
+        for draw in out:
+            res = track(scenario, method="subsampled", seed=r, n_iter=PAPER_N,
+                        n_burn=PAPER_BURN, draw=draw)
+            out[draw].append((res.estimates, res.covariances, scenario.truth))
+    return out
+
+
+def test_the_fast_default_is_calibrated_at_the_papers_n(fast_runs):
+    e, cov = _run_metrics(fast_runs["guided"])
+    assert _runs_calibrated(e, cov), (e.mean(), cov.mean(axis=0))
+    assert not any(lost_track(m, x, np.eye(2)) for m, _, x in fast_runs["guided"])
+
+
+def test_the_papers_joint_draw_at_the_papers_n_fails_the_same_check(fast_runs):
+    """The negative control: the same sampler with the paper's joint draw keeps a few dozen
+    effective samples of 375 (its ancestor hardly changes), and its covariances are too small
+    (NEES ~6-7 on these scenes)."""
+    e, cov = _run_metrics(fast_runs["prior"])
+    assert not _runs_calibrated(e, cov)
+    assert e.mean() > 5.0

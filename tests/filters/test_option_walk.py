@@ -43,6 +43,7 @@ ALTERNATIVE: dict[str, tuple[object, dict]] = {
     "first_batch": (5, {}),
     "newton": (0, {}),
     "strata": (False, {}),
+    "draw": ("prior", {}),
     # With 5 target points a scan, below the guard's GUARD_MIN_TARGET = 10, the default guard
     # switches the screen off and guard=0 keeps it on (at 30 points the surrogate is so good
     # that no guard fires).

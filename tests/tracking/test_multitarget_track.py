@@ -230,7 +230,7 @@ def test_rmse_is_after_the_optimal_assignment_per_scan(cluttered):
 
 ONE_TARGET_SUMMARY_KEYS = {
     "method", "rmse", "subsample_fraction", "likelihood_evaluations", "seconds", "acceptance",
-    "n_steps", "mean_points_per_scan", "options",
+    "n_steps", "mean_points_per_scan", "options", "mixing",
 }
 
 
@@ -256,7 +256,7 @@ def test_one_target_result_unchanged():
     assert ref.particles.shape == (4, 150, 4)
     assert set(ref.summary()) == ONE_TARGET_SUMMARY_KEYS
     assert set(ref.acceptance) == {"joint", "refine"}
-    assert ref.diagnostics == {}
+    assert set(ref.diagnostics) == {"mixing", "ess_position_scans", "ess_velocity_scans"}
     assert np.array_equal(ref.rmse, position_rmse(ref.estimates, ref.truth))
     assert ref.n_targets == 1 and ref.label_swaps == 0
     assert ref.gospa_cutoff is None

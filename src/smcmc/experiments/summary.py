@@ -134,8 +134,10 @@ def summary_table(df: pd.DataFrame, methods: list[str], reference: str) -> pd.Da
     target, binomial error :math:`\sqrt{p(1-p)/n}`), ``nees, nees_se`` (mean over runs of each
     run's mean NEES; 4 when calibrated), ``coverage50, coverage50_se, coverage90,
     coverage90_se`` (mean over runs of each run's fraction of covered scans; the level when
-    calibrated). Every mean is over all runs, lost ones included. ``runs`` counts the runs
-    with finite summaries, ``failed`` the others (:func:`finite_rows`), which no statistic
+    calibrated), ``ess_position, ess_velocity, kept`` (with ``_se``: the means over runs of each
+    run's median effective sample size over scans, and the samples a scan keeps; ``nan`` for a
+    method without a chain). Every mean is over all runs, lost ones included. ``runs`` counts the
+    runs with finite summaries, ``failed`` the others (:func:`finite_rows`), which no statistic
     includes: neither their own method's nor, in paired comparisons, the other method's run
     on the same scenario.
     """
@@ -329,7 +331,7 @@ def _g(x: float, digits: int = 3) -> str:
 #: Header of :func:`sweep_rows`; ``{ref}`` is the reference method's label.
 SWEEP_HEAD = (
     "setting", "method", "runs", "RMSE", "ΔRMSE vs {ref} %", "lost", "NEES", "cov50", "cov90",
-    "D", "time/{ref}",
+    "ESS pos/vel", "D", "time/{ref}",
 )
 
 
@@ -370,11 +372,22 @@ def sweep_rows(
             format_pm(r["nees"], r["nees_se"], digits=2),
             format_pm(r["coverage50"], r["coverage50_se"], digits=2),
             format_pm(r["coverage90"], r["coverage90_se"], digits=2),
+            _ess_cell(r),
             "—" if not math.isfinite(r["d"]) else f"{r['d']:.3g}",
             "—" if is_ref or not math.isfinite(r["time_ratio_median"])
             else f"{r['time_ratio_median']:.3g}",
         ])
     return head, rows
+
+
+def _ess_cell(row) -> str:
+    """``position / velocity`` effective samples of ``kept`` (the means over runs of each run's
+    median over scans), ``—`` for a method without a chain."""
+    pos, vel, kept = (float(row.get(c, float("nan"))) for c in ("ess_position", "ess_velocity",
+                                                                 "kept"))
+    if not (math.isfinite(pos) and math.isfinite(vel)):
+        return "—"
+    return f"{pos:.0f} / {vel:.0f}" + (f" of {kept:.0f}" if math.isfinite(kept) else "")
 
 
 def runs_cell(runs: int, failed: int) -> str:
@@ -419,7 +432,8 @@ def _calibration(sub: pd.DataFrame) -> dict[str, float]:
     out["lost_rate"] = p
     out["lost_rate_se"] = float(np.sqrt(p * (1.0 - p) / lost.size)) if lost.size else p
     for col, name in (("nees_mean", "nees"), ("coverage50", "coverage50"),
-                      ("coverage90", "coverage90")):
+                      ("coverage90", "coverage90"), ("ess_position", "ess_position"),
+                      ("ess_velocity", "ess_velocity"), ("kept", "kept")):
         out[name], out[f"{name}_se"] = mean_se(_column(sub, col))
     return out
 

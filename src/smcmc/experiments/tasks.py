@@ -104,7 +104,10 @@ def run_task(task: Task) -> dict[str, Any]:
         (``est_x``, ``est_y``, ``truth_x``, ``truth_y``), per-scan ``rmse`` and ``n_points``,
         ``mean_rmse``, ``subsample_fraction`` (D), ``likelihood_evaluations``,
         ``gradient_evaluations`` (or None), ``seconds`` (filtering loop only), one
-        ``acceptance_<move>`` per move type, and the ``options`` as used (JSON). Calibration
+        ``acceptance_<move>`` per move type, the chain's mixing for the MCMC methods
+        (``ess_position``, ``ess_velocity``: the median over scans of the kept samples'
+        effective sample size, :func:`smcmc.metrics.mixing.run_mixing`, of ``kept``), and the
+        ``options`` as used (JSON). Calibration
         (:mod:`smcmc.metrics.accuracy`): per-scan ``nees`` of the 4-D state (``nan`` where a
         covariance is singular) and its mean over scans ``nees_mean`` (singular scans left out),
         ``coverage50`` and ``coverage90`` (fraction of scans whose true position lies in the
@@ -183,6 +186,11 @@ def run_task(task: Task) -> dict[str, Any]:
     }
     for move, rate in sorted(result.acceptance.items()):
         record[f"acceptance_{move}"] = float(rate)
+    mixing = result.diagnostics.get("mixing")
+    if mixing is not None:
+        record["ess_position"] = mixing["ess_position"]
+        record["ess_velocity"] = mixing["ess_velocity"]
+        record["kept"] = mixing["kept"]
     if task.several_targets or result.estimates.ndim == 3:
         record.update(target_metrics(result, config))
     return record

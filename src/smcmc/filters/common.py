@@ -12,6 +12,7 @@ import numpy as np
 
 from smcmc import seeds
 from smcmc.kernels.chain.moves import Chain, default_moves
+from smcmc.metrics.mixing import chain_mixing, run_mixing
 from smcmc.models.base import STATE_DIM
 from smcmc.options import Option
 from smcmc.tracking.problem import Problem, _motion_matrices, initial_particles, target_blocks
@@ -100,6 +101,16 @@ class Stepper:
         """The state's particles in the public layout, or ``None`` (Gaussian filters)."""
         return None
 
+    def mixing(self, outs: Sequence[StepOut]) -> dict[str, Any]:
+        """The diagnostics of a run's chains' mixing (:func:`smcmc.metrics.mixing.run_mixing`);
+        empty for a method without a chain."""
+        return {}
+
+    def scan_mixing(self, out: StepOut) -> dict[str, Any]:
+        """One scan's ``ess_position`` and ``ess_velocity`` (the smallest over the targets);
+        empty for a method without a chain."""
+        return {}
+
 
 def run_steps(stepper: Stepper, problem: Problem, base, tick) -> dict:
     """The outer loop of Algorithm 1 (and of every other method): ``stepper`` over every scan
@@ -111,7 +122,11 @@ def run_steps(stepper: Stepper, problem: Problem, base, tick) -> dict:
         state, out = stepper.step(state, scan, seeds.generator(base, seeds.SCAN, k))
         outs.append(out)
         tick(k + 1)
-    return stepper.summarise(outs, problem.n_points)
+    result = stepper.summarise(outs, problem.n_points)
+    mixing = stepper.mixing(outs)
+    if mixing:
+        result.setdefault("diagnostics", {}).update(mixing)
+    return result
 
 
 class ChainStepper(Stepper):
@@ -142,6 +157,16 @@ class ChainStepper(Stepper):
 
     def particles(self, state):
         return state["particles"].reshape(self.n_keep, *self.blocks, STATE_DIM)
+
+    def mixing(self, outs):
+        return run_mixing(np.stack([o.samples for o in outs])) if outs else {}
+
+    def scan_mixing(self, out):
+        if out.samples.shape[0] < 4:
+            return {}
+        m = chain_mixing(out.samples)
+        return {"ess_position": float(m["ess_position"].min()),
+                "ess_velocity": float(m["ess_velocity"].min())}
 
     @staticmethod
     def chain_outputs(outs: Sequence[StepOut]) -> tuple:

@@ -8,6 +8,7 @@ from __future__ import annotations
 from smcmc.filters.common import PROPOSAL_COV
 from smcmc.filters.registry import register
 from smcmc.filters.superposition import (
+    DRAW,
     GUARD,
     INDEX,
     MOVES,
@@ -17,7 +18,7 @@ from smcmc.filters.superposition import (
 
 
 @register(
-    "delayed", (PROPOSAL_COV, GUARD, INDEX, MOVES),
+    "delayed", (PROPOSAL_COV, GUARD, INDEX, MOVES, DRAW),
     summary="exact delayed acceptance: a per-target second-order screen, the correction on the "
     "indexed points",
 )

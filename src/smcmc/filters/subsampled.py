@@ -24,6 +24,7 @@ from smcmc.filters.common import (
 )
 from smcmc.filters.registry import register
 from smcmc.filters.superposition import (
+    DRAW,
     GUARD,
     INDEX,
     MOVES,
@@ -96,6 +97,7 @@ OPTIONS: tuple[Option, ...] = (
     _fast(GUARD),
     _fast(INDEX),
     _fast(MOVES),
+    _fast(DRAW),
 )
 
 

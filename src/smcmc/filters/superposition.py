@@ -16,6 +16,7 @@ from smcmc.kernels.scans.delayed import (
 )
 from smcmc.kernels.scans.fast import SubConfig, multi_subsampled_scan
 from smcmc.kernels.scans.standard import (
+    DRAWS,
     MIXES,
     acceptance_by_kind,
     multi_standard_scan,
@@ -38,6 +39,14 @@ MOVES = Option(
     "refinements; previous posterior as the product of the stored per-target marginals) or "
     "'joint' (all-block draws from the stored joint particles and refinements)",
     choices=MIXES, scope="several",
+)
+DRAW = Option(
+    "draw", "choice", "guided",
+    "each target's joint draw: 'guided' (the ancestor and the state drawn together from the "
+    "likelihood's Gaussian approximation at the screen's mode, with a 10 % share of the "
+    "paper's draw, decided by its exact independence-sampler ratio; with moves='joint', all "
+    "targets from one stored particle) or 'prior' (the paper's draw from the predictive)",
+    choices=DRAWS,
 )
 GUARD = Option(
     "guard", "float", 0.5,
@@ -72,7 +81,7 @@ class SuperpositionStepper(ChainStepper):
 
     def __init__(self, setup, n_iter: int, n_burn: int, opts: dict, delayed: bool,
                  subsample: bool = False) -> None:
-        moves = target_moves(setup.n_targets, opts["moves"])
+        moves = target_moves(setup.n_targets, opts["moves"], opts.get("draw", "prior"))
         chain = chain_settings(n_iter, n_burn, opts, moves)
         meas = setup.model.measurement
         index, guard = opts["index"], opts.get("guard")

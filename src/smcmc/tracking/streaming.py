@@ -301,7 +301,8 @@ class Tracker:
             cov=_frozen(out.cov),
             samples=_frozen(out.samples),
             seconds=seconds,
-            diagnostics=self._stepper.scan_diagnostics(out, m),
+            diagnostics={**self._stepper.scan_diagnostics(out, m),
+                         **self._stepper.scan_mixing(out)},
             n_points=m,
         )
 

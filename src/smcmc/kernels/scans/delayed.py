@@ -46,10 +46,13 @@ import numpy as np
 from numba import njit
 
 from smcmc.kernels.chain.grid import UNION_CELLS, cell_span, union_cells
+from smcmc.kernels.chain.guided import Guide, build_guide, propose_guided, propose_guided_joint
 from smcmc.kernels.chain.mode import block_sum
 from smcmc.kernels.chain.moves import Chain, Motion, block_position, keep, new_walk, start_at
 from smcmc.kernels.likelihoods.targets import Targets
 from smcmc.kernels.scans.standard import (
+    MOVE_GUIDED,
+    MOVE_GUIDED_JOINT,
     Cache,
     accept_move,
     commit_move,
@@ -57,6 +60,7 @@ from smcmc.kernels.scans.standard import (
     is_all_block,
     move_ratio,
     one_target_ratio,
+    other_blocks,
     propose_move,
     scan_grid,
     start_cache,
@@ -554,6 +558,19 @@ def screen_start(prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motio
 
 
 @njit(inline="always")
+def propose_screened(kind: int, t: int, prev: np.ndarray, motion: Motion, chol_prop: np.ndarray,
+                     walk, guide: Guide, rng) -> float:
+    """A screened sampler's proposal: the guided joint draw (:mod:`smcmc.kernels.chain.guided`)
+    for its kind, any other as :func:`smcmc.kernels.scans.standard.propose_move`."""
+    if kind == MOVE_GUIDED:
+        other_blocks(walk, t)
+        return propose_guided(guide, t, prev, motion, walk, rng)
+    if kind == MOVE_GUIDED_JOINT:
+        return propose_guided_joint(guide, prev, motion, walk, rng)
+    return propose_move(kind, t, prev, motion, chol_prop, walk, rng)
+
+
+@njit(inline="always")
 def mid_burn_guard(guarded: np.ndarray, passed: np.ndarray, accepted: np.ndarray,
                     guard: float) -> int:
     """The guard's second criterion at mid burn-in: a target whose second stages accepted less
@@ -598,6 +615,7 @@ def multi_delayed_scan(
     grid, cache, pos, g, hess, nb_lo, nb, guarded, evaluations = screen_start(
         prev, zx, zy, motion, rec, guard, 0.0, walk, rng
     )
+    guide = build_guide(prev, motion, pos, g, hess, guarded)
     passed_t = np.zeros(k, dtype=np.int64)
     accepted_t = np.zeros(k, dtype=np.int64)
     n_guarded = np.count_nonzero(guarded)
@@ -613,7 +631,7 @@ def multi_delayed_scan(
             n_guarded += mid_burn_guard(guarded, passed_t, accepted_t, guard)
         for mv in range(n_moves):
             kind, t = moves[mv, 0], moves[mv, 1]
-            threshold = propose_move(kind, t, prev, motion, chol_prop, walk, rng)
+            threshold = propose_screened(kind, t, prev, motion, chol_prop, walk, guide, rng)
             exact = n_guarded > 0 if is_all_block(kind) else guarded[t] > 0
             if exact:
                 # The guard: exact MH on the indexed points, as the standard sampler decides.

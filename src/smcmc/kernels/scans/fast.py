@@ -69,6 +69,7 @@ import numpy as np
 from numba import njit
 
 from smcmc.kernels.chain.grid import Grid, cell_span
+from smcmc.kernels.chain.guided import build_guide
 from smcmc.kernels.chain.moves import Chain, Motion, block_position, keep, new_walk
 from smcmc.kernels.likelihoods.targets import Targets, quad, share
 from smcmc.kernels.scans.delayed import (
@@ -78,6 +79,7 @@ from smcmc.kernels.scans.delayed import (
     eigenvalues,
     mid_burn_guard,
     proposal_deviations,
+    propose_screened,
     screen_start,
 )
 from smcmc.kernels.scans.standard import (
@@ -88,7 +90,6 @@ from smcmc.kernels.scans.standard import (
     is_all_block,
     move_ratio,
     one_target_ratio,
-    propose_move,
 )
 from smcmc.kernels.subsampling.proxy import move_coefficients, residual_range
 from smcmc.kernels.subsampling.subsample import UNIFORM_BLOCK, look_schedule, merge_batch
@@ -964,6 +965,7 @@ def multi_subsampled_scan(
     )
     counts = np.zeros(7, dtype=np.int64)
     counts[EVALUATIONS] = start_evaluations
+    guide = build_guide(prev, motion, pos, g, hess, guarded)
     st = build_strata(rec, grid, cache, pos, hess, guarded == 0, cfg)
     fr = Frame(rec, grid, cache, st, h, pos)
     # The chain starts at the expansion point, whose entries the cache holds: generation 0.
@@ -987,7 +989,7 @@ def multi_subsampled_scan(
             n_guarded += mid_burn_guard(guarded, passed_t, accepted_t, cfg.guard)
         for mv in range(n_moves):
             kind, t = moves[mv, 0], moves[mv, 1]
-            threshold = propose_move(kind, t, prev, motion, chol_prop, walk, rng)
+            threshold = propose_screened(kind, t, prev, motion, chol_prop, walk, guide, rng)
             screen = not (n_guarded > 0 if is_all_block(kind) else guarded[t] > 0)
             approx = 0.0
             log_u2 = 0.0

@@ -50,8 +50,10 @@ from smcmc.kernels.chain.moves import (
 from smcmc.kernels.likelihoods.targets import Targets, quad, share
 
 #: Move kinds beyond :mod:`smcmc.kernels.chain.moves`'s: an all-block draw with one stored particle
-#: per block, and a per-target joint draw of one block (module docstring).
-MOVE_JOINT_MARGINAL, MOVE_BLOCK_DRAW = 2, 3
+#: per block, a per-target joint draw of one block (module docstring), and the guided joint
+#: draws of one block and of all blocks from one stored particle
+#: (:mod:`smcmc.kernels.chain.guided`; the screened samplers only).
+MOVE_JOINT_MARGINAL, MOVE_BLOCK_DRAW, MOVE_GUIDED, MOVE_GUIDED_JOINT = 2, 3, 4, 5
 #: An incremental ``S'_i`` that keeps less than this fraction of ``S_i`` is summed afresh: its
 #: rounding error, about ``2^-53 S_i``, would otherwise exceed ``2^-33`` of the result.
 CANCEL = 2.0**-20
@@ -293,7 +295,7 @@ def draw_all(prev, motion: Motion, rng, marginal: bool, xprev_out, x_out, work) 
 
 @njit(inline="always")
 def is_all_block(kind: int) -> bool:
-    return kind == MOVE_JOINT or kind == MOVE_JOINT_MARGINAL
+    return kind == MOVE_JOINT or kind == MOVE_JOINT_MARGINAL or kind == MOVE_GUIDED_JOINT
 
 
 @njit(inline="always")
@@ -307,24 +309,30 @@ def marginal_mix(moves: np.ndarray) -> bool:
 
 
 @njit(inline="always")
-def propose_move(kind: int, t: int, prev: np.ndarray, motion: Motion, chol_prop: np.ndarray,
-                 walk: Walk, rng) -> float:
-    """Draw one move's proposal into ``walk.xs`` (and ``walk.xprev_s``) and return its threshold
-    ``log u`` (plus a refinement's prior terms), as :func:`smcmc.kernels.chain.moves.propose`."""
-    x, xs, work = walk.x, walk.xs, walk.work
+def other_blocks(walk: Walk, t: int) -> None:
+    """The proposal's blocks other than ``t`` become the state's: only those the last proposal
+    wrote need copying, so a one-target move costs O(1), not O(K)."""
+    x, xs = walk.x, walk.xs
     last = walk.last[0]
-    if is_all_block(kind):
-        draw_all(prev, motion, rng, kind == MOVE_JOINT_MARGINAL, walk.xprev_s, xs, work)
-        walk.last[0] = -1
-        return np.log(rng.random())
-    # The other blocks are the state's: only those the last proposal wrote need copying, so
-    # a one-target move costs O(1), not O(K).
     b0, b1 = (0, x.shape[0]) if last < 0 else (last, last + 1)
     for b in range(b0, b1):
         if b != t:
             for r in range(4):
                 xs[b, r] = x[b, r]
     walk.last[0] = t
+
+
+@njit(inline="always")
+def propose_move(kind: int, t: int, prev: np.ndarray, motion: Motion, chol_prop: np.ndarray,
+                 walk: Walk, rng) -> float:
+    """Draw one move's proposal into ``walk.xs`` (and ``walk.xprev_s``) and return its threshold
+    ``log u`` (plus a refinement's prior terms), as :func:`smcmc.kernels.chain.moves.propose`."""
+    x, xs, work = walk.x, walk.xs, walk.work
+    if is_all_block(kind):
+        draw_all(prev, motion, rng, kind == MOVE_JOINT_MARGINAL, walk.xprev_s, xs, work)
+        walk.last[0] = -1
+        return np.log(rng.random())
+    other_blocks(walk, t)
     if kind == MOVE_REFINE:
         predict_block(motion.a, walk.xprev, t, walk.pred)
         for r in range(4):
@@ -436,18 +444,31 @@ def multi_standard_scan(
 
 #: The move mixes of :func:`target_moves`.
 MIXES = ("per-target", "joint")
+#: The joint draws of :func:`target_moves`: the paper's (from the predictive) or guided.
+DRAWS = ("guided", "prior")
 
 
-def target_moves(n_targets: int, mix: str = "per-target") -> np.ndarray:
+def target_moves(n_targets: int, mix: str = "per-target", draw: str = "prior") -> np.ndarray:
     """The move list of one iteration for ``n_targets`` targets.
 
     ``"per-target"`` (Septier et al. 2009): an all-block draw with a stored particle per block,
     then for each target a per-target joint draw and a refinement. ``"joint"``: an all-block
     draw from one stored particle (the exact empirical joint previous posterior), then a
     refinement of each target. For one target both are Algorithm 1's (joint draw, refinement).
+    ``draw="guided"``: the joint draws are the guided ones (:mod:`smcmc.kernels.chain.guided`)
+    instead: one target's, or (``"joint"``, ``K > 1``) all targets' from one stored particle.
     """
     if mix not in MIXES:
         raise ValueError(f"moves must be one of {', '.join(MIXES)}; got {mix!r}")
+    if draw not in DRAWS:
+        raise ValueError(f"draw must be one of {', '.join(DRAWS)}; got {draw!r}")
+    if draw == "guided":
+        if n_targets > 1 and mix == "joint":
+            rows = [(MOVE_GUIDED_JOINT, -1)] + [(MOVE_REFINE, t) for t in range(n_targets)]
+            return np.array(rows, dtype=np.int64)
+        block = [r for t in range(n_targets) for r in ((MOVE_GUIDED, t), (MOVE_REFINE, t))]
+        head = [] if n_targets == 1 else [(MOVE_JOINT_MARGINAL, -1)]
+        return np.array(head + block, dtype=np.int64)
     if n_targets == 1:
         return np.array([(MOVE_JOINT, -1), (MOVE_REFINE, 0)], dtype=np.int64)
     if mix == "joint":
@@ -461,12 +482,13 @@ def target_moves(n_targets: int, mix: str = "per-target") -> np.ndarray:
 
 def acceptance_by_kind(accepted: np.ndarray, moves: np.ndarray, n_iter: int) -> dict[str, float]:
     """Acceptance rate per kind of move from the ``(T, n_moves)`` accepted counts: ``joint``
-    (all-block draws), ``block_draw`` and ``refine`` (averaged over the targets)."""
+    (all-block draws), ``block_draw``, ``guided`` and ``refine`` (averaged over the targets)."""
     names = {MOVE_JOINT: "joint", MOVE_JOINT_MARGINAL: "joint", MOVE_BLOCK_DRAW: "block_draw",
-             MOVE_REFINE: "refine"}
+             MOVE_GUIDED: "guided", MOVE_GUIDED_JOINT: "guided", MOVE_REFINE: "refine"}
     total = accepted.sum(axis=0)
     out: dict[str, float] = {}
-    for kind in (MOVE_JOINT, MOVE_JOINT_MARGINAL, MOVE_BLOCK_DRAW, MOVE_REFINE):
+    for kind in (MOVE_JOINT, MOVE_JOINT_MARGINAL, MOVE_BLOCK_DRAW, MOVE_GUIDED, MOVE_GUIDED_JOINT,
+                 MOVE_REFINE):
         cols = moves[:, 0] == kind
         if cols.any():
             out[names[kind]] = float(total[cols].sum() / (n_iter * accepted.shape[0] * cols.sum()))
