@@ -29,7 +29,9 @@ RUN = {"seed": 1, "n_iter": 60, "n_burn": 20}
 
 #: A value per option that acts on a 3-scan run, and the options it needs beside it to act.
 ALTERNATIVE: dict[str, tuple[object, dict]] = {
-    "proposal_cov": (0.02, {}),
+    # With the guided joint draw (the screened samplers' default) only a target without a guide
+    # refines: one with 5 points a scan, under the guard's GUARD_MIN_TARGET = 10.
+    "proposal_cov": (0.02, {"lambda_target": 5.0}),
     "index": (False, {}),
     "moves": ("joint", {}),
     "n_particles": (200, {}),

@@ -111,7 +111,7 @@ class SuperpositionStepper(ChainStepper):
             "covariances": covs,
             "particles": particles,
             "evaluations": int(c["evaluations"].sum()),
-            "acceptance": acceptance_by_kind(c["accepted"], moves, n_iter),
+            "acceptance": acceptance_by_kind(c["accepted"], moves, n_iter, c.get("skipped")),
         }
         if self.delayed:
             # The paper's D: the exact ratios' terms per move over M_k, scans without points
@@ -140,7 +140,8 @@ class SuperpositionStepper(ChainStepper):
         res = out.counters
         diag = {
             "acceptance": acceptance_by_kind(
-                np.asarray(res.accepted)[None], self.moves, self.n_iter
+                np.asarray(res.accepted)[None], self.moves, self.n_iter,
+                np.asarray(res.skipped)[None] if hasattr(res, "skipped") else None,
             ),
             "evaluations": int(res.evaluations),
         }

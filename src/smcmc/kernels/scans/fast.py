@@ -70,7 +70,7 @@ from numba import njit
 
 from smcmc.kernels.chain.grid import Grid, cell_span
 from smcmc.kernels.chain.guided import build_guide
-from smcmc.kernels.chain.moves import Chain, Motion, block_position, keep, new_walk
+from smcmc.kernels.chain.moves import MOVE_REFINE, Chain, Motion, block_position, keep, new_walk
 from smcmc.kernels.likelihoods.targets import Targets, quad, share
 from smcmc.kernels.scans.delayed import (
     _deviations,
@@ -80,6 +80,7 @@ from smcmc.kernels.scans.delayed import (
     mid_burn_guard,
     proposal_deviations,
     propose_screened,
+    refine_skips,
     screen_start,
 )
 from smcmc.kernels.scans.standard import (
@@ -150,6 +151,8 @@ class MultiSubsampledScan(NamedTuple):
         Times a target's solo entries of the intensity cache were brought up to date.
     disagreements : int
         Subsampled decisions that differ from the exact one (with ``audit``; else 0).
+    skipped : (K,) bool
+        As :class:`~smcmc.kernels.scans.delayed.MultiDelayedScan`'s.
     """
 
     kept: np.ndarray
@@ -165,6 +168,7 @@ class MultiSubsampledScan(NamedTuple):
     sampled_points: int
     refreshes: int
     disagreements: int
+    skipped: np.ndarray
 
 
 class Strata(NamedTuple):
@@ -953,8 +957,7 @@ def multi_subsampled_scan(
     MultiSubsampledScan
     """
     n_iter, n_burn, chol_prop, moves = chain.n_iter, chain.n_burn, chain.chol_prop, chain.moves
-    h = motion.h
-    k = prev.shape[1]
+    h, k = motion.h, prev.shape[1]
     n_moves = moves.shape[0]
     kept = np.empty((n_iter - n_burn, k, 4))
     accepted = np.zeros(n_moves, dtype=np.int64)
@@ -966,6 +969,7 @@ def multi_subsampled_scan(
     counts = np.zeros(7, dtype=np.int64)
     counts[EVALUATIONS] = start_evaluations
     guide = build_guide(prev, motion, pos, g, hess, guarded)
+    skip = refine_skips(moves, guide)
     st = build_strata(rec, grid, cache, pos, hess, guarded == 0, cfg)
     fr = Frame(rec, grid, cache, st, h, pos)
     # The chain starts at the expansion point, whose entries the cache holds: generation 0.
@@ -975,12 +979,10 @@ def multi_subsampled_scan(
                       np.empty(max(st.lo[k], 1)), np.zeros(5))
     out = np.zeros(k, dtype=np.bool_)
     n_out = _outside(pos, st.ball, walk.x, h, out)
-    passed_t = np.zeros(k, dtype=np.int64)
-    accepted_t = np.zeros(k, dtype=np.int64)
+    passed_t, accepted_t = np.zeros(k, dtype=np.int64), np.zeros(k, dtype=np.int64)
     n_guarded = np.count_nonzero(guarded)
     half = n_burn // 2
-    d = np.zeros(2 * k)
-    dn = np.zeros(2 * k)
+    d, dn = np.zeros(2 * k), np.zeros(2 * k)
     dlast = np.full(1, -1, dtype=np.int64)
     _deviations(walk.x, h, pos, d)
     gen = 0
@@ -989,6 +991,8 @@ def multi_subsampled_scan(
             n_guarded += mid_burn_guard(guarded, passed_t, accepted_t, cfg.guard)
         for mv in range(n_moves):
             kind, t = moves[mv, 0], moves[mv, 1]
+            if kind == MOVE_REFINE and skip[t]:
+                continue
             threshold = propose_screened(kind, t, prev, motion, chol_prop, walk, guide, rng)
             screen = not (n_guarded > 0 if is_all_block(kind) else guarded[t] > 0)
             approx = 0.0
@@ -1032,5 +1036,5 @@ def multi_subsampled_scan(
     return MultiSubsampledScan(
         kept, accepted, screened, counts[EVALUATIONS], counts[CORRECTED],
         counts[SCREEN_ACCEPTED], guarded, counts[SUBSAMPLED], counts[DRAWN], st.exact_lo[k],
-        st.lo[k], counts[REFRESHES], counts[DISAGREEMENTS],
+        st.lo[k], counts[REFRESHES], counts[DISAGREEMENTS], skip,
     )

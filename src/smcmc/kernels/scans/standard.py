@@ -480,16 +480,24 @@ def target_moves(n_targets: int, mix: str = "per-target", draw: str = "prior") -
     return np.array(rows, dtype=np.int64)
 
 
-def acceptance_by_kind(accepted: np.ndarray, moves: np.ndarray, n_iter: int) -> dict[str, float]:
+def acceptance_by_kind(accepted: np.ndarray, moves: np.ndarray, n_iter: int,
+                       skipped: np.ndarray | None = None) -> dict[str, float]:
     """Acceptance rate per kind of move from the ``(T, n_moves)`` accepted counts: ``joint``
-    (all-block draws), ``block_draw``, ``guided`` and ``refine`` (averaged over the targets)."""
+    (all-block draws), ``block_draw``, ``guided`` and ``refine`` (averaged over the targets and
+    over the scans where the move ran: ``skipped`` (T, K) marks the targets whose refinements a
+    scan skipped; a kind that never ran has no entry)."""
     names = {MOVE_JOINT: "joint", MOVE_JOINT_MARGINAL: "joint", MOVE_BLOCK_DRAW: "block_draw",
              MOVE_GUIDED: "guided", MOVE_GUIDED_JOINT: "guided", MOVE_REFINE: "refine"}
-    total = accepted.sum(axis=0)
+    ran = np.ones(accepted.shape, dtype=bool)
+    if skipped is not None:
+        for mv in range(moves.shape[0]):
+            if moves[mv, 0] == MOVE_REFINE:
+                ran[:, mv] = ~np.asarray(skipped, dtype=bool)[:, moves[mv, 1]]
     out: dict[str, float] = {}
     for kind in (MOVE_JOINT, MOVE_JOINT_MARGINAL, MOVE_BLOCK_DRAW, MOVE_GUIDED, MOVE_GUIDED_JOINT,
                  MOVE_REFINE):
         cols = moves[:, 0] == kind
-        if cols.any():
-            out[names[kind]] = float(total[cols].sum() / (n_iter * accepted.shape[0] * cols.sum()))
+        runs = int(ran[:, cols].sum())
+        if runs:
+            out[names[kind]] = float(accepted[:, cols][ran[:, cols]].sum() / (n_iter * runs))
     return out
