@@ -23,8 +23,8 @@ DEFAULT_PROPOSAL_VAR = 0.01
 PROPOSAL_COV = Option(
     "proposal_cov", "cov", DEFAULT_PROPOSAL_VAR,
     "refinement random-walk covariance Sigma_q: a variance V (Sigma_q = V I) or a 4x4 matrix "
-    "(paper, Section 'Parameters'); with draw='guided' only the targets without a guide for "
-    "the scan refine",
+    "(paper, Section 'Parameters'); with draw='guided', a target with a guide for the scan "
+    "and no other target sharing its points does not refine",
     flag="--proposal-var", metavar="V",
     cli_help="refinement random-walk variance, Sigma_q = V I",
 )

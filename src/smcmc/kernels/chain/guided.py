@@ -38,8 +38,8 @@ first stage always passes and the second accepts with :math:`\min(1, e^{\Delta\e
 \Delta\tilde\ell})`.
 
 A target without a guide for the scan (guarded by the screen, or :math:`-H_{tt}` not positive
-definite) draws as the paper's joint draw (``D = 1``); one with a guide skips its refinement
-(:func:`smcmc.kernels.scans.delayed.refine_skips`).
+definite) draws as the paper's joint draw (``D = 1``); one with a guide and no neighbour
+skips its refinement (:func:`smcmc.kernels.scans.delayed.refine_skips`).
 
 **All targets at once** (:func:`propose_guided_joint`, for the joint mix whose target keeps one
 stored particle for every block): the same with the product over the guided targets,

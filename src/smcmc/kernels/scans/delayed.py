@@ -582,18 +582,22 @@ def propose_screened(kind: int, t: int, prev: np.ndarray, motion: Motion, chol_p
 
 
 @njit(inline="always")
-def refine_skips(moves: np.ndarray, guide: Guide) -> np.ndarray:
-    """Which targets' refinements the scan skips: those with a guide and a guided joint draw of
-    their own in the move list. Their guided draws are nearly independent draws from the
-    conditional posterior, and the refinement's random walk added little but its cost
-    (measured: the same NEES and effective sample sizes on the regime sweep, and about 10 %
-    less time a scan at 500 and 2500 points); a target without a guide keeps its refinement.
-    The choice is fixed for the scan before the chain starts, so the chain is a fixed
-    composition of invariant kernels."""
+def refine_skips(moves: np.ndarray, guide: Guide, nb_lo: np.ndarray) -> np.ndarray:
+    """Which targets' refinements the scan skips: those with a guide, a guided joint draw of
+    their own in the move list, and no neighbour (:func:`neighbours`: no other target's shares
+    meet theirs). Their guided draws are nearly independent draws from the conditional
+    posterior, and the refinement's random walk added little but its cost (measured: the same
+    NEES and effective sample sizes on the regime sweep, and about 10 % less time a scan at 500
+    and 2500 points). A target that shares points with another keeps it: its guide ignores the
+    cross terms, and without the refinement a chain of two targets 1 sd apart stalled (NEES 25
+    on one run of the separation suite's s=1 cell of 8, 2.2-3.2 with it). The choice is fixed
+    for the scan before the chain starts, so the chain is a fixed composition of invariant
+    kernels."""
     skip = np.zeros(guide.active.shape[0], dtype=np.bool_)
     for mv in range(moves.shape[0]):
-        if moves[mv, 0] == MOVE_GUIDED and guide.active[moves[mv, 1]]:
-            skip[moves[mv, 1]] = True
+        t = moves[mv, 1]
+        if moves[mv, 0] == MOVE_GUIDED and guide.active[t] and nb_lo[t + 1] == nb_lo[t]:
+            skip[t] = True
     return skip
 
 
@@ -643,7 +647,7 @@ def multi_delayed_scan(
         prev, zx, zy, motion, rec, guard, 0.0, walk, rng
     )
     guide = build_guide(prev, motion, pos, g, hess, guarded)
-    skip = refine_skips(moves, guide)
+    skip = refine_skips(moves, guide, nb_lo)
     passed_t = np.zeros(k, dtype=np.int64)
     accepted_t = np.zeros(k, dtype=np.int64)
     n_guarded = np.count_nonzero(guarded)

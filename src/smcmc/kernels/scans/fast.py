@@ -969,7 +969,7 @@ def multi_subsampled_scan(
     counts = np.zeros(7, dtype=np.int64)
     counts[EVALUATIONS] = start_evaluations
     guide = build_guide(prev, motion, pos, g, hess, guarded)
-    skip = refine_skips(moves, guide)
+    skip = refine_skips(moves, guide, nb_lo)
     st = build_strata(rec, grid, cache, pos, hess, guarded == 0, cfg)
     fr = Frame(rec, grid, cache, st, h, pos)
     # The chain starts at the expansion point, whose entries the cache holds: generation 0.
