@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
+import smcmc
 from smcmc.metrics.mixing import chain_mixing, effective_sample_size
 
 N_CHAINS, N = 200, 4000
@@ -69,8 +70,6 @@ def test_bad_chains_are_refused(chains, fragment):
 
 @pytest.fixture(scope="module")
 def small_scene():
-    import smcmc
-
     return smcmc.simulate(smcmc.ScenarioConfig(n_steps=4, lambda_target=50.0,
                                                lambda_clutter=200.0), seed=6)
 
@@ -79,8 +78,6 @@ def small_scene():
     ("standard", {}), ("delayed", {}), ("subsampled", {}), ("subsampled", {"variant": "paper"}),
 ])
 def test_every_chain_reports_its_mixing(small_scene, method, opts):
-    import smcmc
-
     res = smcmc.track(small_scene, method=method, seed=1, n_iter=120, n_burn=20, **opts)
     mix = res.diagnostics["mixing"]
     assert mix["kept"] == 100 and set(mix) == {"ess_position", "ess_velocity", "kept"}
@@ -96,7 +93,5 @@ def test_every_chain_reports_its_mixing(small_scene, method, opts):
 
 @pytest.mark.parametrize("method", ["laplace", "bootstrap"])
 def test_a_method_without_a_chain_reports_none(small_scene, method):
-    import smcmc
-
     res = smcmc.track(small_scene, method=method, seed=1)
     assert "mixing" not in res.diagnostics
