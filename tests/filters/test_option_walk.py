@@ -46,6 +46,9 @@ ALTERNATIVE: dict[str, tuple[object, dict]] = {
     "newton": (0, {}),
     "strata": (False, {}),
     "draw": ("prior", {}),
+    # The swarm's targets lie far apart and are never exchanged: three targets side by side
+    # 1 sd apart are (K = 3 only; one target has no pair).
+    "exchange": (True, {"side_by_side": True}),
     # With 5 target points a scan, below the guard's GUARD_MIN_TARGET = 10, the default guard
     # switches the screen off and guard=0 keeps it on (at 30 points the surrogate is so good
     # that no guard fires).
@@ -152,6 +155,9 @@ def test_option_is_honoured_or_refused(problems, method, name, problem):
     context = dict(context)
     if "lambda_target" in context:
         scenario = problems.at(problem, context.pop("lambda_target"))
+    if context.pop("side_by_side", False) and problem == "K=3":
+        scenario = simulate(preset("parallel", n_targets=3, separation=1.0, n_steps=3,
+                                   lambda_target=RATE, lambda_clutter=200.0), seed=3)
     assert verdict(scenario, method, name, value, context) != "ignored"
 
 

@@ -268,15 +268,15 @@ def test_an_empty_scan_returns_the_predicted_mean():
 
 def test_predictive_moments_match_numpy():
     """The screened samplers' predictive of a target's position
-    (:func:`smcmc.kernels.scans.delayed._predictive`: its mean and precision)."""
-    from smcmc.kernels.scans.delayed import _predictive
+    (:func:`smcmc.kernels.chain.moves.predictive_position`: its mean and precision)."""
+    from smcmc.kernels.chain.moves import predictive_position
 
     rng = np.random.default_rng(5)
     motion = ConstantVelocity(dt=1.5, sigma_x=0.7)
     a, q = motion.transition_matrix(), motion.noise_covariance()
     prev = rng.multivariate_normal([1.0, -2.0, 0.5, 1.0], np.diag([1.0, 2.0, 0.1, 0.3]), 400)
     interval = Motion(a, np.linalg.cholesky(q), np.linalg.inv(q), OBSERVATION)
-    m0, m1, v00, v01, v11 = _predictive(prev[:, None, :], interval, 0)
+    m0, m1, v00, v01, v11 = predictive_position(prev[:, None, :], interval, 0)
     c = np.linalg.inv([[v00, v01], [v01, v11]])
     out = np.array([m0, m1, c[0, 0], c[0, 1], c[1, 1]])
     # The moments of A x + v, v ~ N(0, Q) independent of the particles: mean A xbar, covariance

@@ -9,6 +9,7 @@ from smcmc.filters.common import PROPOSAL_COV
 from smcmc.filters.registry import register
 from smcmc.filters.superposition import (
     DRAW,
+    EXCHANGE,
     GUARD,
     INDEX,
     MOVES,
@@ -18,7 +19,7 @@ from smcmc.filters.superposition import (
 
 
 @register(
-    "delayed", (PROPOSAL_COV, GUARD, INDEX, MOVES, DRAW),
+    "delayed", (PROPOSAL_COV, GUARD, INDEX, MOVES, DRAW, EXCHANGE),
     summary="exact delayed acceptance: a per-target second-order screen, the correction on the "
     "indexed points",
 )

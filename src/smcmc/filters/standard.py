@@ -15,7 +15,7 @@ from smcmc.filters.common import (
     scan_acceptance,
 )
 from smcmc.filters.registry import register
-from smcmc.filters.superposition import INDEX, MOVES, SuperpositionStepper
+from smcmc.filters.superposition import EXCHANGE, INDEX, MOVES, SuperpositionStepper
 from smcmc.kernels.scans.paper import standard_scan
 from smcmc.models.superposition import indexable
 from smcmc.tracking.problem import is_k_target_model
@@ -43,7 +43,7 @@ class StandardStepper(ChainStepper):
 
 
 @register(
-    "standard", (PROPOSAL_COV, INDEX, MOVES),
+    "standard", (PROPOSAL_COV, INDEX, MOVES, EXCHANGE),
     summary="sequential MCMC on the full data (Algorithm 1), current terms cached; K targets; "
     "spatial index",
 )

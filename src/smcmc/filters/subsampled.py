@@ -25,6 +25,7 @@ from smcmc.filters.common import (
 from smcmc.filters.registry import register
 from smcmc.filters.superposition import (
     DRAW,
+    EXCHANGE,
     GUARD,
     INDEX,
     MOVES,
@@ -98,6 +99,7 @@ OPTIONS: tuple[Option, ...] = (
     _fast(INDEX),
     _fast(MOVES),
     _fast(DRAW),
+    _fast(EXCHANGE),
 )
 
 

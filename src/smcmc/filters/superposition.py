@@ -18,6 +18,7 @@ from smcmc.kernels.scans.fast import SubConfig, multi_subsampled_scan
 from smcmc.kernels.scans.standard import (
     DRAWS,
     MIXES,
+    MOVE_EXCHANGE,
     acceptance_by_kind,
     multi_standard_scan,
     target_moves,
@@ -47,6 +48,15 @@ DRAW = Option(
     "paper's draw, decided by its exact independence-sampler ratio; with moves='joint', all "
     "targets from one stored particle) or 'prior' (the paper's draw from the predictive)",
     choices=DRAWS,
+)
+EXCHANGE = Option(
+    "exchange", "bool", False,
+    "with several targets, a Gibbs step of the labels of each pair of targets whose "
+    "predictions overlap (equal rates and covariances), their pasts and velocities given "
+    "their positions, every 4 iterations, so that the posterior sample holds every labelling "
+    "in its share; the estimates are then the labelled posterior means, which lie between "
+    "targets whose labels the data cannot tell apart. False: the blocks keep their labels",
+    scope="several",
 )
 GUARD = Option(
     "guard", "float", 0.5,
@@ -81,7 +91,8 @@ class SuperpositionStepper(ChainStepper):
 
     def __init__(self, setup, n_iter: int, n_burn: int, opts: dict, delayed: bool,
                  subsample: bool = False) -> None:
-        moves = target_moves(setup.n_targets, opts["moves"], opts.get("draw", "prior"))
+        moves = target_moves(setup.n_targets, opts["moves"], opts.get("draw", "prior"),
+                             opts["exchange"])
         chain = chain_settings(n_iter, n_burn, opts, moves)
         meas = setup.model.measurement
         index, guard = opts["index"], opts.get("guard")
@@ -102,6 +113,10 @@ class SuperpositionStepper(ChainStepper):
 
         super().__init__(setup, n_iter, n_burn, kernel)
         self.moves, self.delayed, self.cfg = moves, delayed, cfg
+        #: The rows that propose (the exchange's row switches a step on, it proposes nothing).
+        self.n_proposals = int(np.count_nonzero(moves[:, 0] != MOVE_EXCHANGE))
+        #: Whether the chain exchanges labels (``diagnostics["exchanges"]`` counts them).
+        self.exchanges = self.n_proposals < len(moves)
 
     def summarise(self, outs, n_points) -> dict:
         n_iter, moves = self.n_iter, self.moves
@@ -118,12 +133,13 @@ class SuperpositionStepper(ChainStepper):
             # out.
             m = n_points
             busy = m > 0
-            per_move = c["corrected"][busy] / (n_iter * len(moves) * m[busy])
+            per_move = c["corrected"][busy] / (n_iter * self.n_proposals * m[busy])
             out["subsample_fraction"] = float(per_move.mean()) if busy.any() else float("nan")
             screened = c["screened"].sum()
             guarded = c["guarded"]  # (T, K): 0, or why the target's screen was off
             out["diagnostics"] = {
-                "screen_pass_fraction": float(screened / (n_iter * len(outs) * len(moves))),
+                "screen_pass_fraction": float(
+                    screened / (n_iter * len(outs) * self.n_proposals)),
                 "stage2_acceptance": float(c["screen_accepted"].sum() / max(screened, 1)),
                 "guard": {
                     "bimodal": int(np.count_nonzero(guarded == GUARD_BIMODAL)),
@@ -134,6 +150,8 @@ class SuperpositionStepper(ChainStepper):
             }
             if self.cfg is not None:
                 out["diagnostics"].update(_subsample_summary(c, screened, self.cfg.audit))
+        if self.exchanges:
+            out.setdefault("diagnostics", {})["exchanges"] = int(c["exchanged"].sum())
         return out
 
     def scan_diagnostics(self, out, m: int) -> dict:
@@ -145,9 +163,11 @@ class SuperpositionStepper(ChainStepper):
             ),
             "evaluations": int(res.evaluations),
         }
+        if self.exchanges:
+            diag["exchanges"] = int(res.exchanged)
         if self.delayed:
             diag["subsample_fraction"] = (
-                float(res.corrected / (self.n_iter * len(self.moves) * m)) if m > 0
+                float(res.corrected / (self.n_iter * self.n_proposals * m)) if m > 0
                 else float("nan")
             )
         return diag

@@ -108,7 +108,7 @@ def build_guide(prev: np.ndarray, motion: Motion, pos: np.ndarray, g: np.ndarray
     ``g`` (K, 2) and Hessian ``hess`` (2K, 2K) of the log-likelihood (module docstring); a
     guarded target, or one whose ``-H_tt`` is not positive definite, gets none."""
     n, k = prev.shape[0], prev.shape[1]
-    a, h = motion.a, motion.h
+    h = motion.h
     q = motion.chol_q @ motion.chol_q.T
     hq = h @ q
     hqh = hq @ h.T
@@ -122,7 +122,6 @@ def build_guide(prev: np.ndarray, motion: Motion, pos: np.ndarray, g: np.ndarray
     lw = np.empty(n)
     joint_lw = np.zeros(n)
     joint_dets = 0.0
-    pred = np.empty(4)
     for t in range(k):
         p00, p01, p11 = -hess[2 * t, 2 * t], -hess[2 * t, 2 * t + 1], -hess[2 * t + 1, 2 * t + 1]
         det_prec = p00 * p11 - p01 * p01
@@ -146,13 +145,8 @@ def build_guide(prev: np.ndarray, motion: Motion, pos: np.ndarray, g: np.ndarray
         i_gh = np.eye(4) - gt @ h
         p = i_gh @ q @ i_gh.T + gt @ s_mat @ gt.T
         p = 0.5 * (p + p.T)
+        _ancestor_log_weights(prev, motion, t, m0, m1, i00, i01, i11, lw)
         for j in range(n):
-            predict_block(a, prev[j], t, pred)
-            e0 = m0 - (h[0, 0] * pred[0] + h[0, 1] * pred[1] + h[0, 2] * pred[2]
-                       + h[0, 3] * pred[3])
-            e1 = m1 - (h[1, 0] * pred[0] + h[1, 1] * pred[1] + h[1, 2] * pred[2]
-                       + h[1, 3] * pred[3])
-            lw[j] = -0.5 * (i00 * e0 * e0 + 2.0 * i01 * e0 * e1 + i11 * e1 * e1)
             joint_lw[j] += lw[j]
         cdf[t], log_mean = _cumulative(lw)
         active[t] = True
@@ -166,6 +160,42 @@ def build_guide(prev: np.ndarray, motion: Motion, pos: np.ndarray, g: np.ndarray
     joint_cdf, joint_log_mean = _cumulative(joint_lw)
     return Guide(active, m, s_prec, log_norm, gain, chol_p, cdf, joint_cdf,
                  joint_dets - joint_log_mean)
+
+
+@njit(inline="always")
+def _ancestor_log_weights(prev: np.ndarray, motion: Motion, t: int, m0: float, m1: float,
+                          i00: float, i01: float, i11: float, lw: np.ndarray) -> None:
+    """``lw[j] = log N(m; H A x^j_t, Sigma_y)`` up to its constant, ``Sigma_y^{-1} = (i00, i01,
+    i11)``."""
+    a, h = motion.a, motion.h
+    pred = np.empty(4)
+    for j in range(prev.shape[0]):
+        predict_block(a, prev[j], t, pred)
+        e0 = m0 - (h[0, 0] * pred[0] + h[0, 1] * pred[1] + h[0, 2] * pred[2] + h[0, 3] * pred[3])
+        e1 = m1 - (h[1, 0] * pred[0] + h[1, 1] * pred[1] + h[1, 2] * pred[2] + h[1, 3] * pred[3])
+        lw[j] = -0.5 * (i00 * e0 * e0 + 2.0 * i01 * e0 * e1 + i11 * e1 * e1)
+
+
+@njit(inline="always")
+def reweigh(guide: Guide, prev: np.ndarray, motion: Motion, t: int) -> None:
+    """Target ``t``'s ancestor weights and ``log_norm`` afresh from the stored particles
+    ``prev[:, t]`` (after the label exchange of :mod:`smcmc.kernels.chain.labels` gave block
+    ``t`` another target's); its pseudo-measurement, gain and ``P`` do not depend on them."""
+    if not guide.active[t]:
+        return
+    h = motion.h
+    hqh = h @ (motion.chol_q @ motion.chol_q.T) @ h.T
+    p00, p01, p11 = guide.s_prec[t, 0], guide.s_prec[t, 1], guide.s_prec[t, 2]
+    det_prec = p00 * p11 - p01 * p01
+    s00, s01, s11 = p11 / det_prec, -p01 / det_prec, p00 / det_prec
+    y00, y01, y11 = hqh[0, 0] + s00, 0.5 * (hqh[0, 1] + hqh[1, 0]) + s01, hqh[1, 1] + s11
+    det_y = y00 * y11 - y01 * y01
+    lw = np.empty(prev.shape[0])
+    _ancestor_log_weights(prev, motion, t, guide.m[t, 0], guide.m[t, 1], y11 / det_y,
+                          -y01 / det_y, y00 / det_y, lw)
+    cdf, log_mean = _cumulative(lw)
+    guide.cdf[t] = cdf
+    guide.log_norm[t] = 0.5 * math.log(det_y) + 0.5 * math.log(det_prec) - log_mean
 
 
 @njit(inline="always")

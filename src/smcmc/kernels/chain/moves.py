@@ -350,3 +350,28 @@ def start_at(
         x_out[t, 0], x_out[t, 1] = e[t, 0], e[t, 1]
         x_out[t, 2] = mv0 + s00 * z0
         x_out[t, 3] = mv1 + s10 * z0 + s11 * z1
+
+
+@njit(inline="always")
+def predictive_position(prev: np.ndarray, motion: Motion, t: int) -> tuple:
+    """Mean ``(m0, m1)`` and precision ``(v00, v01, v11)`` of the predictive of target ``t``'s
+    position from its stored particles: ``N(H A mean, H (A C A^T + Q) H^T)``."""
+    n = prev.shape[0]
+    a, h = motion.a, motion.h
+    mean = np.zeros(4)
+    for j in range(n):
+        for r in range(4):
+            mean[r] += prev[j, t, r]
+    mean /= n
+    cov = np.zeros((4, 4))
+    for j in range(n):
+        for r in range(4):
+            for c in range(4):
+                cov[r, c] += (prev[j, t, r] - mean[r]) * (prev[j, t, c] - mean[c])
+    cov /= max(n - 1, 1)
+    q = motion.chol_q @ motion.chol_q.T
+    ha = h @ a
+    m = ha @ mean
+    v = ha @ cov @ ha.T + h @ q @ h.T
+    det = v[0, 0] * v[1, 1] - v[0, 1] * v[1, 0]
+    return m[0], m[1], v[1, 1] / det, -v[0, 1] / det, v[0, 0] / det

@@ -46,25 +46,34 @@ import numpy as np
 from numba import njit
 
 from smcmc.kernels.chain.grid import UNION_CELLS, cell_span, union_cells
-from smcmc.kernels.chain.guided import Guide, build_guide, propose_guided, propose_guided_joint
+from smcmc.kernels.chain.guided import (
+    Guide,
+    build_guide,
+    propose_guided,
+    propose_guided_joint,
+    reweigh,
+)
+from smcmc.kernels.chain.labels import Labelled, exchange_pairs, keep_labelled, new_labelled
 from smcmc.kernels.chain.mode import block_sum
 from smcmc.kernels.chain.moves import (
     MOVE_REFINE,
     Chain,
     Motion,
     block_position,
-    keep,
     new_walk,
+    predictive_position,
     start_at,
 )
 from smcmc.kernels.likelihoods.targets import Targets
 from smcmc.kernels.scans.standard import (
+    MOVE_EXCHANGE,
     MOVE_GUIDED,
     MOVE_GUIDED_JOINT,
     Cache,
     accept_move,
     commit_move,
     commit_one,
+    exchanges,
     is_all_block,
     move_ratio,
     one_target_ratio,
@@ -119,6 +128,8 @@ class MultiDelayedScan(NamedTuple):
         the second stage's acceptance in the first half of burn-in (module docstring).
     skipped : (K,) bool
         The targets whose refinements the scan skipped (:func:`refine_skips`).
+    exchanged : int
+        Label exchanges (:mod:`smcmc.kernels.chain.labels`).
     """
 
     kept: np.ndarray
@@ -129,6 +140,7 @@ class MultiDelayedScan(NamedTuple):
     screen_accepted: int
     guarded: np.ndarray
     skipped: np.ndarray
+    exchanged: int
 
 
 @njit(inline="always")
@@ -190,31 +202,6 @@ def _expansion_block(rec: Targets, grid, cache: Cache, pos: np.ndarray, t: int,
     return visited
 
 
-@njit(inline="always")
-def _predictive(prev: np.ndarray, motion: Motion, t: int) -> tuple:
-    """Mean ``(m0, m1)`` and precision ``(v00, v01, v11)`` of the predictive of target ``t``'s
-    position from its stored particles: ``N(H A mean, H (A C A^T + Q) H^T)``."""
-    n = prev.shape[0]
-    a, h = motion.a, motion.h
-    mean = np.zeros(4)
-    for j in range(n):
-        for r in range(4):
-            mean[r] += prev[j, t, r]
-    mean /= n
-    cov = np.zeros((4, 4))
-    for j in range(n):
-        for r in range(4):
-            for c in range(4):
-                cov[r, c] += (prev[j, t, r] - mean[r]) * (prev[j, t, c] - mean[c])
-    cov /= max(n - 1, 1)
-    q = motion.chol_q @ motion.chol_q.T
-    ha = h @ a
-    m = ha @ mean
-    v = ha @ cov @ ha.T + h @ q @ h.T
-    det = v[0, 0] * v[1, 1] - v[0, 1] * v[1, 0]
-    return m[0], m[1], v[1, 1] / det, -v[0, 1] / det, v[0, 0] / det
-
-
 class Sums(NamedTuple):
     """The surrogate's sums at a state (:func:`_expansion_block` adds into them): ``g`` (K, 2),
     ``hess`` (2K, 2K), ``mass`` (K,) (``sum_i w_it``), and the cells' scratch."""
@@ -235,8 +222,9 @@ def new_sums(k: int) -> Sums:
 def _ascend(rec: Targets, grid, cache: Cache, pos: np.ndarray, t: int, pred: tuple, steps: int,
             tol: float, sums: Sums) -> tuple[int, float]:
     """Up to ``steps`` Newton steps of target ``t``'s position given the others, under the
-    likelihood and its predictive ``pred`` (:func:`_predictive`), each kept only if it raises
-    the log posterior (halved otherwise), the cache following. Returns the points visited and
+    likelihood and its predictive ``pred``
+    (:func:`~smcmc.kernels.chain.moves.predictive_position`), each kept only if it raises the
+    log posterior (halved otherwise), the cache following. Returns the points visited and
     the log-likelihood gained."""
     m0, m1, v00, v01, v11 = pred
     g, hess, mass, cells = sums
@@ -304,8 +292,8 @@ def mode_search(rec: Targets, grid, cache: Cache, prev: np.ndarray, motion: Moti
     visited = 0
     for _ in range(SWEEPS):
         for t in range(k):
-            vis, _ = _ascend(rec, grid, cache, pos, t, _predictive(prev, motion, t), STEPS, tol,
-                             sums)
+            pred = predictive_position(prev, motion, t)
+            vis, _ = _ascend(rec, grid, cache, pos, t, pred, STEPS, tol, sums)
             visited += vis
     return visited
 
@@ -414,7 +402,7 @@ def second_mode(rec: Targets, grid, cache: Cache, prev: np.ndarray, motion: Moti
     log Laplace mass of the mode less that of the other (``inf``: none found) and the points
     visited."""
     k = pos.shape[0]
-    pred = _predictive(prev, motion, t)
+    pred = predictive_position(prev, motion, t)
     a0, a1 = pos[t, 0], pos[t, 1]
     n_block, b0, b1 = _densest_block(rec, grid, cache, t, pred, a0, a1)
     if n_block < MIN_BLOCK_POINTS:
@@ -539,7 +527,7 @@ def screen_start(prev: np.ndarray, zx: np.ndarray, zy: np.ndarray, motion: Motio
     start = np.empty((k, 4))
     pos = np.empty((k, 2))
     for t in range(k):
-        m0, m1, _, _, _ = _predictive(prev, motion, t)
+        m0, m1, _, _, _ = predictive_position(prev, motion, t)
         pos[t, 0], pos[t, 1] = m0, m1
         start[t, 0], start[t, 1], start[t, 2], start[t, 3] = m0, m1, 0.0, 0.0
     grid = scan_grid(rec, zx, zy)
@@ -648,6 +636,8 @@ def multi_delayed_scan(
     )
     guide = build_guide(prev, motion, pos, g, hess, guarded)
     skip = refine_skips(moves, guide, nb_lo)
+    lab = new_labelled(prev, motion, rec, exchanges(moves))
+    stored = lab.prev
     passed_t = np.zeros(k, dtype=np.int64)
     accepted_t = np.zeros(k, dtype=np.int64)
     n_guarded = np.count_nonzero(guarded)
@@ -663,9 +653,9 @@ def multi_delayed_scan(
             n_guarded += mid_burn_guard(guarded, passed_t, accepted_t, guard)
         for mv in range(n_moves):
             kind, t = moves[mv, 0], moves[mv, 1]
-            if kind == MOVE_REFINE and skip[t]:
+            if (kind == MOVE_REFINE and skip[t]) or kind == MOVE_EXCHANGE:
                 continue
-            threshold = propose_screened(kind, t, prev, motion, chol_prop, walk, guide, rng)
+            threshold = propose_screened(kind, t, stored, motion, chol_prop, walk, guide, rng)
             exact = n_guarded > 0 if is_all_block(kind) else guarded[t] > 0
             if exact:
                 # The guard: exact MH on the indexed points, as the standard sampler decides.
@@ -700,10 +690,21 @@ def multi_delayed_scan(
                 accept_move(kind, t, walk)
                 accept_deviations(kind, t, d, dn)
                 accepted[mv] += 1
+        exchange_guided(lab, it, walk, motion, guide, rng)
         if it >= n_burn:
-            keep(kept, it - n_burn, walk.x)
+            keep_labelled(kept, it - n_burn, walk.x, lab.labels)
     return MultiDelayedScan(kept, accepted, screened, evaluations, corrected, screen_accepted,
-                            guarded, skip)
+                            guarded, skip, lab.count[0])
+
+
+@njit(inline="always")
+def exchange_guided(lab: Labelled, it: int, walk, motion: Motion, guide: Guide, rng) -> None:
+    """The label exchange (:func:`smcmc.kernels.chain.labels.exchange_pairs`), the guides of
+    the slots whose label changed re-weighed on their new stored particles."""
+    if exchange_pairs(lab, it, walk, motion, rng):
+        for t in range(lab.changed.shape[0]):
+            if lab.changed[t]:
+                reweigh(guide, lab.prev, motion, t)
 
 
 @njit(inline="always")

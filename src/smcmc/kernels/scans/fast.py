@@ -70,13 +70,15 @@ from numba import njit
 
 from smcmc.kernels.chain.grid import Grid, cell_span
 from smcmc.kernels.chain.guided import build_guide
-from smcmc.kernels.chain.moves import MOVE_REFINE, Chain, Motion, block_position, keep, new_walk
+from smcmc.kernels.chain.labels import keep_labelled, new_labelled
+from smcmc.kernels.chain.moves import MOVE_REFINE, Chain, Motion, block_position, new_walk
 from smcmc.kernels.likelihoods.targets import Targets, quad, share
 from smcmc.kernels.scans.delayed import (
     _deviations,
     _surrogate_change,
     accept_deviations,
     eigenvalues,
+    exchange_guided,
     mid_burn_guard,
     proposal_deviations,
     propose_screened,
@@ -85,9 +87,11 @@ from smcmc.kernels.scans.delayed import (
 )
 from smcmc.kernels.scans.standard import (
     CANCEL,
+    MOVE_EXCHANGE,
     Cache,
     accept_move,
     commit_move,
+    exchanges,
     is_all_block,
     move_ratio,
     one_target_ratio,
@@ -153,6 +157,8 @@ class MultiSubsampledScan(NamedTuple):
         Subsampled decisions that differ from the exact one (with ``audit``; else 0).
     skipped : (K,) bool
         As :class:`~smcmc.kernels.scans.delayed.MultiDelayedScan`'s.
+    exchanged : int
+        Label exchanges (:mod:`smcmc.kernels.chain.labels`).
     """
 
     kept: np.ndarray
@@ -169,6 +175,7 @@ class MultiSubsampledScan(NamedTuple):
     refreshes: int
     disagreements: int
     skipped: np.ndarray
+    exchanged: int
 
 
 class Strata(NamedTuple):
@@ -970,6 +977,8 @@ def multi_subsampled_scan(
     counts[EVALUATIONS] = start_evaluations
     guide = build_guide(prev, motion, pos, g, hess, guarded)
     skip = refine_skips(moves, guide, nb_lo)
+    lab = new_labelled(prev, motion, rec, exchanges(moves))
+    stored = lab.prev
     st = build_strata(rec, grid, cache, pos, hess, guarded == 0, cfg)
     fr = Frame(rec, grid, cache, st, h, pos)
     # The chain starts at the expansion point, whose entries the cache holds: generation 0.
@@ -991,9 +1000,9 @@ def multi_subsampled_scan(
             n_guarded += mid_burn_guard(guarded, passed_t, accepted_t, cfg.guard)
         for mv in range(n_moves):
             kind, t = moves[mv, 0], moves[mv, 1]
-            if kind == MOVE_REFINE and skip[t]:
+            if (kind == MOVE_REFINE and skip[t]) or kind == MOVE_EXCHANGE:
                 continue
-            threshold = propose_screened(kind, t, prev, motion, chol_prop, walk, guide, rng)
+            threshold = propose_screened(kind, t, stored, motion, chol_prop, walk, guide, rng)
             screen = not (n_guarded > 0 if is_all_block(kind) else guarded[t] > 0)
             approx = 0.0
             log_u2 = 0.0
@@ -1031,10 +1040,11 @@ def multi_subsampled_scan(
             dlast[0] = -1
             accepted[mv] += 1
             n_out = _outside(pos, st.ball, walk.x, h, out)
+        exchange_guided(lab, it, walk, motion, guide, rng)
         if it >= n_burn:
-            keep(kept, it - n_burn, walk.x)
+            keep_labelled(kept, it - n_burn, walk.x, lab.labels)
     return MultiSubsampledScan(
         kept, accepted, screened, counts[EVALUATIONS], counts[CORRECTED],
         counts[SCREEN_ACCEPTED], guarded, counts[SUBSAMPLED], counts[DRAWN], st.exact_lo[k],
-        st.lo[k], counts[REFRESHES], counts[DISAGREEMENTS], skip,
+        st.lo[k], counts[REFRESHES], counts[DISAGREEMENTS], skip, lab.count[0],
     )

@@ -34,6 +34,7 @@ import numpy as np
 from numba import njit
 
 from smcmc.kernels.chain.grid import UNION_CELLS, build_grid, cell_span, union_cells
+from smcmc.kernels.chain.labels import exchange_pairs, keep_labelled, new_labelled
 from smcmc.kernels.chain.moves import (
     MOVE_JOINT,
     MOVE_REFINE,
@@ -41,7 +42,6 @@ from smcmc.kernels.chain.moves import (
     Motion,
     Walk,
     block_position,
-    keep,
     new_walk,
     noise_into_block,
     predict_block,
@@ -50,10 +50,12 @@ from smcmc.kernels.chain.moves import (
 from smcmc.kernels.likelihoods.targets import Targets, quad, share
 
 #: Move kinds beyond :mod:`smcmc.kernels.chain.moves`'s: an all-block draw with one stored particle
-#: per block, a per-target joint draw of one block (module docstring), and the guided joint
+#: per block, a per-target joint draw of one block (module docstring), the guided joint
 #: draws of one block and of all blocks from one stored particle
-#: (:mod:`smcmc.kernels.chain.guided`; the screened samplers only).
-MOVE_JOINT_MARGINAL, MOVE_BLOCK_DRAW, MOVE_GUIDED, MOVE_GUIDED_JOINT = 2, 3, 4, 5
+#: (:mod:`smcmc.kernels.chain.guided`; the screened samplers only), and the label exchange
+#: (:mod:`smcmc.kernels.chain.labels`: a row that switches it on, run at the end of every
+#: :data:`~smcmc.kernels.chain.labels.EXCHANGE_EVERY`-th iteration).
+MOVE_JOINT_MARGINAL, MOVE_BLOCK_DRAW, MOVE_GUIDED, MOVE_GUIDED_JOINT, MOVE_EXCHANGE = 2, 3, 4, 5, 6
 #: An incremental ``S'_i`` that keeps less than this fraction of ``S_i`` is summed afresh: its
 #: rounding error, about ``2^-53 S_i``, would otherwise exceed ``2^-33`` of the result.
 CANCEL = 2.0**-20
@@ -65,16 +67,19 @@ class MultiScan(NamedTuple):
     Attributes
     ----------
     kept : (N - N_burn, K, 4) float64
-        The kept samples of ``x_k``.
+        The kept samples of ``x_k``, in the targets' order.
     accepted : (n_moves,) int64
         Accepted proposals of every row of the move list.
     evaluations : int
         Terms ``log S'_i`` computed (points whose intensity a move changes).
+    exchanged : int
+        Label exchanges (:mod:`smcmc.kernels.chain.labels`).
     """
 
     kept: np.ndarray
     accepted: np.ndarray
     evaluations: int
+    exchanged: int
 
 
 class Cache(NamedTuple):
@@ -309,6 +314,16 @@ def marginal_mix(moves: np.ndarray) -> bool:
 
 
 @njit(inline="always")
+def exchanges(moves: np.ndarray) -> bool:
+    """Whether the chain exchanges labels: a :data:`MOVE_EXCHANGE` row, and a list that samples
+    the product of the stored marginals (the target of :mod:`smcmc.kernels.chain.labels`)."""
+    for mv in range(moves.shape[0]):
+        if moves[mv, 0] == MOVE_EXCHANGE:
+            return marginal_mix(moves)
+    return False
+
+
+@njit(inline="always")
 def other_blocks(walk: Walk, t: int) -> None:
     """The proposal's blocks other than ``t`` become the state's: only those the last proposal
     wrote need copying, so a one-target move costs O(1), not O(K)."""
@@ -425,11 +440,15 @@ def multi_standard_scan(
     grid = scan_grid(rec, zx, zy)
     cache, _ = start_cache(rec, zx, zy, grid, walk.x, h)
     evaluations = zx.shape[0]
+    lab = new_labelled(prev, motion, rec, exchanges(moves))
+    stored = lab.prev
     gen = 0
     for it in range(n_iter):
         for mv in range(moves.shape[0]):
             kind, t = moves[mv, 0], moves[mv, 1]
-            threshold = propose_move(kind, t, prev, motion, chol_prop, walk, rng)
+            if kind == MOVE_EXCHANGE:
+                continue
+            threshold = propose_move(kind, t, stored, motion, chol_prop, walk, rng)
             gen += 1
             ratio, n, visited = move_ratio(rec, grid, cache, kind, t, walk, h, gen)
             evaluations += visited
@@ -437,9 +456,10 @@ def multi_standard_scan(
                 commit_move(grid, cache, kind, t, n)
                 accept_move(kind, t, walk)
                 accepted[mv] += 1
+        exchange_pairs(lab, it, walk, motion, rng)
         if it >= n_burn:
-            keep(kept, it - n_burn, walk.x)
-    return MultiScan(kept, accepted, evaluations)
+            keep_labelled(kept, it - n_burn, walk.x, lab.labels)
+    return MultiScan(kept, accepted, evaluations, lab.count[0])
 
 
 #: The move mixes of :func:`target_moves`.
@@ -448,7 +468,8 @@ MIXES = ("per-target", "joint")
 DRAWS = ("guided", "prior")
 
 
-def target_moves(n_targets: int, mix: str = "per-target", draw: str = "prior") -> np.ndarray:
+def target_moves(n_targets: int, mix: str = "per-target", draw: str = "prior",
+                 exchange: bool = False) -> np.ndarray:
     """The move list of one iteration for ``n_targets`` targets.
 
     ``"per-target"`` (Septier et al. 2009): an all-block draw with a stored particle per block,
@@ -457,7 +478,15 @@ def target_moves(n_targets: int, mix: str = "per-target", draw: str = "prior") -
     refinement of each target. For one target both are Algorithm 1's (joint draw, refinement).
     ``draw="guided"``: the joint draws are the guided ones (:mod:`smcmc.kernels.chain.guided`)
     instead: one target's, or (``"joint"``, ``K > 1``) all targets' from one stored particle.
+    ``exchange`` (``"per-target"``, ``K > 1``): a :data:`MOVE_EXCHANGE` row last.
     """
+    rows = _target_rows(n_targets, mix, draw)
+    if exchange and n_targets > 1 and mix == "per-target":
+        rows = np.concatenate([rows, np.array([(MOVE_EXCHANGE, -1)], dtype=np.int64)])
+    return rows
+
+
+def _target_rows(n_targets: int, mix: str, draw: str) -> np.ndarray:
     if mix not in MIXES:
         raise ValueError(f"moves must be one of {', '.join(MIXES)}; got {mix!r}")
     if draw not in DRAWS:
