@@ -48,7 +48,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from smcmc.kernels.chain.moves import Motion, predictive_position
+from smcmc.kernels.chain.moves import Motion, block_position, predictive_position
 from smcmc.kernels.likelihoods.targets import Targets
 
 #: Two targets whose predicted positions' squared Mahalanobis distance ``D^2`` (under their
@@ -96,23 +96,17 @@ def label_pairs(prev: np.ndarray, motion: Motion, rec: Targets, marginal: bool) 
 
 
 @njit(inline="always")
-def _log_transitions(prev: np.ndarray, t: int, p0: float, p1: float, motion: Motion,
+def _log_transitions(prev: np.ndarray, t: int, p0: float, p1: float, ha: np.ndarray,
                      lab_prec: np.ndarray, out: np.ndarray) -> float:
     """``out[j] = log N(p; H A x^j_{k-1,t}, H Q H^T)`` up to the constant every slot shares, at
-    the position ``p = (p0, p1)``, and ``log sum_j exp(out[j])``."""
-    a, h = motion.a, motion.h
+    the position ``p = (p0, p1)`` (``ha`` = ``H A``), and ``log sum_j exp(out[j])``."""
     i00, i01, i11 = lab_prec[0], lab_prec[1], lab_prec[2]
     top = -math.inf
     for j in range(prev.shape[0]):
         e0, e1 = p0, p1
         for c in range(4):
-            ha0 = 0.0
-            ha1 = 0.0
-            for r in range(4):
-                ha0 += h[0, r] * a[r, c]
-                ha1 += h[1, r] * a[r, c]
-            e0 -= ha0 * prev[j, t, c]
-            e1 -= ha1 * prev[j, t, c]
+            e0 -= ha[0, c] * prev[j, t, c]
+            e1 -= ha[1, c] * prev[j, t, c]
         out[j] = -0.5 * (i00 * e0 * e0 + 2.0 * i01 * e0 * e1 + i11 * e1 * e1)
         top = max(top, out[j])
     total = 0.0
@@ -145,8 +139,7 @@ def _block_given_position(prev: np.ndarray, j: int, s: int, motion: Motion, lab,
         for c in range(4):
             v += a[r, c] * prev[j, s, c]
         mu[r] = v
-    p0 = h[0, 0] * x[s, 0] + h[0, 1] * x[s, 1] + h[0, 2] * x[s, 2] + h[0, 3] * x[s, 3]
-    p1 = h[1, 0] * x[s, 0] + h[1, 1] * x[s, 1] + h[1, 2] * x[s, 2] + h[1, 3] * x[s, 3]
+    p0, p1 = block_position(h, x, s)
     e0 = p0 - (h[0, 0] * mu[0] + h[0, 1] * mu[1] + h[0, 2] * mu[2] + h[0, 3] * mu[3])
     e1 = p1 - (h[1, 0] * mu[0] + h[1, 1] * mu[1] + h[1, 2] * mu[2] + h[1, 3] * mu[3])
     z = np.empty(4)
@@ -168,15 +161,13 @@ def exchange(lab, a: int, b: int, x: np.ndarray, xprev: np.ndarray, motion: Moti
     particles: an exchange swaps its columns ``a`` and ``b`` and ``lab.labels[a], [b]``.
     ``x`` and ``xprev`` (K, 4) get both slots' new blocks and pasts. Returns whether the
     labels were exchanged."""
-    prev, scratch, h = lab.prev, lab.scratch, motion.h
-    pa0 = h[0, 0] * x[a, 0] + h[0, 1] * x[a, 1] + h[0, 2] * x[a, 2] + h[0, 3] * x[a, 3]
-    pa1 = h[1, 0] * x[a, 0] + h[1, 1] * x[a, 1] + h[1, 2] * x[a, 2] + h[1, 3] * x[a, 3]
-    pb0 = h[0, 0] * x[b, 0] + h[0, 1] * x[b, 1] + h[0, 2] * x[b, 2] + h[0, 3] * x[b, 3]
-    pb1 = h[1, 0] * x[b, 0] + h[1, 1] * x[b, 1] + h[1, 2] * x[b, 2] + h[1, 3] * x[b, 3]
-    l_aa = _log_transitions(prev, a, pa0, pa1, motion, lab.y_prec, scratch[0])
-    l_bb = _log_transitions(prev, b, pb0, pb1, motion, lab.y_prec, scratch[1])
-    l_ab = _log_transitions(prev, b, pa0, pa1, motion, lab.y_prec, scratch[2])
-    l_ba = _log_transitions(prev, a, pb0, pb1, motion, lab.y_prec, scratch[3])
+    prev, scratch, ha = lab.prev, lab.scratch, lab.ha
+    pa0, pa1 = block_position(motion.h, x, a)
+    pb0, pb1 = block_position(motion.h, x, b)
+    l_aa = _log_transitions(prev, a, pa0, pa1, ha, lab.y_prec, scratch[0])
+    l_bb = _log_transitions(prev, b, pb0, pb1, ha, lab.y_prec, scratch[1])
+    l_ab = _log_transitions(prev, b, pa0, pa1, ha, lab.y_prec, scratch[2])
+    l_ba = _log_transitions(prev, a, pb0, pb1, ha, lab.y_prec, scratch[3])
     keep, swap = l_aa + l_bb, l_ab + l_ba
     top = max(keep, swap)
     swapped = rng.random() * (math.exp(keep - top) + math.exp(swap - top)) < math.exp(swap - top)
@@ -224,6 +215,8 @@ class Labelled(NamedTuple):
     gain, proj : (4, 2), (4, 4)
         ``G = Q H^T (H Q H^T)^{-1}`` and ``(I - G H) chol(Q)``: a block given its position
         and past (:func:`exchange`).
+    ha : (2, 4)
+        ``H A``: a stored particle's predicted position.
     """
 
     prev: np.ndarray
@@ -235,6 +228,7 @@ class Labelled(NamedTuple):
     y_prec: np.ndarray
     gain: np.ndarray
     proj: np.ndarray
+    ha: np.ndarray
 
 
 @njit(inline="always")
@@ -254,8 +248,13 @@ def new_labelled(prev: np.ndarray, motion: Motion, rec: Targets, marginal: bool)
     gain = q @ h.T @ y_inv
     proj = (np.eye(4) - gain @ h) @ motion.chol_q
     y_prec = np.array([y_inv[0, 0], 0.5 * (y_inv[0, 1] + y_inv[1, 0]), y_inv[1, 1]])
+    ha = np.zeros((2, 4))
+    for c in range(4):
+        for r in range(4):
+            ha[0, c] += h[0, r] * motion.a[r, c]
+            ha[1, c] += h[1, r] * motion.a[r, c]
     return Labelled(prev.copy(), pairs, np.arange(k), np.zeros(k, dtype=np.bool_),
-                    np.zeros(1, dtype=np.int64), np.empty((4, n)), y_prec, gain, proj)
+                    np.zeros(1, dtype=np.int64), np.empty((4, n)), y_prec, gain, proj, ha)
 
 
 @njit(inline="always")
